@@ -1,0 +1,26 @@
+"""Network maintenance planning (thesis 3.3): simulator, PettingZoo env, heuristics.
+
+>>> import envs.maintenance as m
+>>> env = m.parallel_env(topology="star")
+"""
+
+from envs.maintenance.core import (
+    ACTION_COSTS,
+    ACTION_NAMES,
+    NUM_ACTIONS,
+    OBS_FIELDS,
+    MaintenanceConfig,
+    MaintenanceCore,
+    build_graphs,
+)
+from envs.maintenance.evaluation import METRICS, EpisodeRecorder, run_baseline, run_episode
+from envs.maintenance.heuristics import HEURISTICS, corrective, preventive
+
+CONFIG_CLASS = MaintenanceConfig
+BASELINES = tuple(HEURISTICS)
+
+__all__ = [
+    "ACTION_COSTS", "ACTION_NAMES", "NUM_ACTIONS", "OBS_FIELDS", "MaintenanceConfig", "MaintenanceCore",
+    "build_graphs", "METRICS", "EpisodeRecorder", "run_baseline", "run_episode", "HEURISTICS",
+    "corrective", "preventive", "CONFIG_CLASS", "BASELINES",
+]

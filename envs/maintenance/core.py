@@ -1,0 +1,476 @@
+"""Network maintenance planning: a vectorised multi-asset, two-component degradation POSG.
+
+Implements the simulator of thesis section 3.3 (Tables 3.4-3.6). All arrays
+are ``[N, 2]`` over assets x components; one :meth:`MaintenanceCore.step` is a
+handful of numpy operations whatever the number of assets.
+
+=====================  ======================================================
+Agents                 one per asset, ``N`` (9 in the thesis presets)
+Action (per asset)     ``Discrete(7)``: the asset-level joint actions of
+                       Table 3.4, see :data:`ACTION_NAMES` / :data:`ACTION_COSTS`
+Observation (local)    ``[F]`` float32, ``F = 9 + N`` (``9`` without the id):
+                       per component a noisy condition reading, a failed flag
+                       and the repair count / 5; the asset's own up and usable
+                       flags; the elapsed fraction of the episode; a one-hot
+                       asset id
+Global state           ``[N, F]``: every asset's observation, for centralised
+                       critics, plus the static ``edge_index`` of the network
+                       graph
+Reward (shared)        ``r = -alpha * sum_i m_i - beta * sum_i f_i`` (eq. 3.11)
+Start state            each component's RUL ~ U(95, 105), no repairs, all up
+Episode end            truncation after ``episode_length`` (100) steps
+=====================  ======================================================
+
+Degradation model (the thesis leaves the exact law open; this one is ours and
+is calibrated so the corrective and preventive heuristics land on Table 3.6):
+
+* A component carries a remaining useful life ``RUL``; its condition is
+  ``RUL / rul_nominal``. Each step a working component loses
+  ``w ~ Gamma(wear_shape, wear_mean / wear_shape)`` units (mean 5, so a new
+  component lasts about 20 steps: "100 steps = 5 full life cycles").
+* Sudden breakdown: each step a working component also fails outright with
+  probability ``hazard_max * (1 - condition)^hazard_power``: the chance of a
+  jump straight to breakdown grows as the component ages (thesis Fig. 3.5).
+  A component also fails when its RUL reaches 0. A failed component has
+  ``RUL = 0`` and stays failed until it is repaired or replaced.
+* Replacement restores factory condition (a fresh ``RUL ~ U(95, 105)``) and
+  resets the repair count. Repair restores the lost life with effectiveness
+  ``eps = repair_base ** k`` where ``k`` counts the component's repairs since its
+  last replacement including this one: ``RUL += eps * (rul_nominal - RUL)``.
+* An asset is *up* when both components work (both are critical). It is
+  *usable* when it is up and every asset it depends on (transitively, along the
+  dependency graph) is usable: the star's router takes every base station down.
+* Maintenance completes within the step it is served, before that step's wear.
+
+Workforce: every asset whose action is not "do nothing" requests one crew visit
+(a joint action on both components is one visit; that is why it is cheaper).
+At most ``crew_limit`` visits are served per step; when more are requested a
+uniformly random subset (drawn from the env's generator) is served and the
+rest do nothing this step. ``charge_unserved`` decides whether an unserved
+request still costs its price (default: yes, the cost is that of the
+*scheduled* operation, thesis eq. 3.11).
+
+Metrics (per step, averaged over an episode): ``availability`` is the
+fraction of service assets (base stations: by default the assets nothing
+depends on) that are usable; ``maintenance_frequency`` counts requested
+visits, served or not (the thesis's IAC row exceeds the crew limit, so it
+counts requests); ``completed_operations`` counts served visits.
+
+Arguments: see :class:`MaintenanceConfig`. Version history: v0, first release.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal, Optional
+
+import numpy as np
+
+from envs.common.config import ConfigError, require
+
+NUM_COMPONENTS = 2
+
+#: Asset-level actions of thesis Table 3.4, in id order.
+ACTION_NAMES = (
+    "do nothing",
+    "replace c1",
+    "repair c2",
+    "replace c2",
+    "replace c1 and c2",
+    "repair c1",
+    "repair c1 and c2",
+)
+#: Default cost of each action (Table 3.4).
+ACTION_COSTS = (0.0, 0.3, 0.1, 0.3, 0.55, 0.1, 0.175)
+NUM_ACTIONS = len(ACTION_NAMES)
+
+_NONE, _REPLACE, _REPAIR = 0, 1, 2
+#: Per-action operation on (c1, c2): 0 nothing, 1 replace, 2 repair.
+ACTION_OPS = np.array(
+    [[_NONE, _NONE], [_REPLACE, _NONE], [_NONE, _REPAIR], [_NONE, _REPLACE],
+     [_REPLACE, _REPLACE], [_REPAIR, _NONE], [_REPAIR, _REPAIR]],
+    dtype=np.int8,
+)
+#: Replacement action for each (replace c1?, replace c2?) pair.
+REPLACE_ACTION = np.array([[0, 3], [1, 4]], dtype=np.int64)
+#: Repair action for each (repair c1?, repair c2?) pair.
+REPAIR_ACTION = np.array([[0, 2], [5, 6]], dtype=np.int64)
+
+#: Columns of the per-asset observation (before the one-hot id).
+OBS_FIELDS = (
+    "c1_condition", "c2_condition", "c1_failed", "c2_failed",
+    "c1_repairs", "c2_repairs", "up", "usable", "time_fraction",
+)
+_N_DYNAMIC = len(OBS_FIELDS)
+
+Topology = Literal["complete", "star", "tree", "custom"]
+
+
+@dataclass(frozen=True)
+class MaintenanceConfig:
+    """Configuration of the network maintenance simulator.
+
+    Every field can be set from YAML under ``env.config``.
+    """
+
+    topology: Topology = "complete"
+    """``complete``: independent base stations, network graph K_N. ``star``:
+    asset 0 is a router every other asset depends on. ``tree``: asset 0 is the
+    core, asset ``i`` depends on asset ``(i - 1) // branching`` (a hierarchical
+    access network of any size). ``custom``: ``dependencies`` and
+    ``network_edges`` define the graphs."""
+    num_assets: int = 9
+    """Number of assets N (thesis: 9). Any size >= 1; 1000+ is supported."""
+    branching: int = 8
+    """``tree`` only: children per non-leaf asset."""
+    dependencies: tuple[tuple[int, int], ...] = ()
+    """``custom`` only: ``(asset, depends_on)`` pairs; must form a DAG."""
+    network_edges: Optional[tuple[tuple[int, int], ...]] = None
+    """Undirected message-passing graph for GCN critics / commMAAC. Default:
+    K_N for ``complete``, otherwise the dependency edges."""
+    service_assets: Optional[tuple[int, ...]] = None
+    """Assets whose usability counts towards availability (base stations).
+    Default: the assets no other asset depends on."""
+    episode_length: int = 100
+    """Steps per episode (thesis: 100, about 5 component life cycles)."""
+    crew_limit: int = 2
+    """Maximum maintenance visits served per step, network-wide (Table 3.4)."""
+    rul_init_low: float = 95.0
+    """Lower bound of a new component's RUL (Table 3.4: U(95, 105))."""
+    rul_init_high: float = 105.0
+    """Upper bound of a new component's RUL."""
+    rul_nominal: float = 100.0
+    """RUL of condition 1.0; repairs restore towards it."""
+    wear_mean: float = 5.25
+    """Mean RUL lost per step by a working component."""
+    wear_shape: float = 6.0
+    """Gamma shape of the per-step wear (larger: less variable)."""
+    wear_acceleration: float = 0.5
+    """Wear speeds up with age: the mean fall at condition ``c`` is proportional
+    to ``1 + wear_acceleration * (1 - c)``, scaled so that the average fall over a
+    new component's life is still ``wear_mean``."""
+    hazard_max: float = 0.5
+    """Sudden-breakdown probability per step of a component at condition 0."""
+    hazard_power: float = 10.0
+    """Exponent of the sudden-breakdown law ``hazard_max * (1 - condition)^p``."""
+    repair_base: float = 0.7
+    """Repair effectiveness base: eps = repair_base ** (repairs since replacement)."""
+    sensor_noise: float = 0.05
+    """Std of the Gaussian noise on condition readings."""
+    alpha: float = 1.0
+    """Weight of maintenance cost in the reward (eq. 3.11)."""
+    beta: float = 1.0
+    """Weight of unusable assets in the reward (eq. 3.11)."""
+    action_costs: tuple[float, ...] = ACTION_COSTS
+    """Cost of each of the 7 actions (Table 3.4)."""
+    charge_unserved: bool = True
+    """Charge requested-but-unserved visits (the scheduled cost) as well."""
+    include_asset_id: bool = True
+    """Append a one-hot asset id to each observation (for shared parameters)."""
+
+    def __post_init__(self) -> None:
+        require(self.num_assets >= 1, "num_assets", self.num_assets, "must be >= 1")
+        if self.topology == "star":
+            require(self.num_assets >= 2, "num_assets", self.num_assets, "must be >= 2 for a star")
+        require(self.branching >= 1, "branching", self.branching, "must be >= 1")
+        require(self.episode_length >= 1, "episode_length", self.episode_length, "must be >= 1")
+        require(self.crew_limit >= 0, "crew_limit", self.crew_limit, "must be >= 0")
+        require(0 < self.rul_init_low <= self.rul_init_high, "rul_init_low", self.rul_init_low,
+                f"must satisfy 0 < rul_init_low <= rul_init_high ({self.rul_init_high})")
+        require(self.rul_nominal > 0, "rul_nominal", self.rul_nominal, "must be > 0")
+        require(self.wear_mean > 0, "wear_mean", self.wear_mean, "must be > 0")
+        require(self.wear_shape > 0, "wear_shape", self.wear_shape, "must be > 0")
+        require(self.wear_acceleration >= 0, "wear_acceleration", self.wear_acceleration, "must be >= 0")
+        require(0 <= self.hazard_max <= 1, "hazard_max", self.hazard_max, "must be in [0, 1]")
+        require(self.hazard_power > 0, "hazard_power", self.hazard_power, "must be > 0")
+        require(0 <= self.repair_base <= 1, "repair_base", self.repair_base, "must be in [0, 1]")
+        require(self.sensor_noise >= 0, "sensor_noise", self.sensor_noise, "must be >= 0")
+        require(len(self.action_costs) == NUM_ACTIONS, "action_costs", self.action_costs,
+                f"must have {NUM_ACTIONS} entries")
+        require(all(c >= 0 for c in self.action_costs), "action_costs", self.action_costs,
+                "must be non-negative")
+        require(self.action_costs[0] == 0, "action_costs", self.action_costs, "must cost 0 for 'do nothing'")
+        if self.topology != "custom":
+            require(not self.dependencies, "dependencies", self.dependencies,
+                    f"is only used with topology 'custom' (topology is {self.topology!r})")
+        # Building the graphs validates node ids and acyclicity.
+        build_graphs(self)
+
+
+@dataclass(frozen=True)
+class Graphs:
+    """Static graphs of a network (built once per config)."""
+
+    dependency_edges: np.ndarray
+    """``[2, D]`` int64: row 0 the asset, row 1 the asset it depends on."""
+    edge_index: np.ndarray
+    """``[2, E]`` int64: the undirected network graph, both directions, no self loops."""
+    service_assets: np.ndarray
+    """Indices of the assets that count towards availability."""
+    levels: tuple[tuple[np.ndarray, np.ndarray], ...]
+    """Dependency edges grouped by the depth of their asset, in topological order."""
+
+
+def _check_pairs(pairs: np.ndarray, n: int, field: str) -> None:
+    if pairs.size == 0:
+        return
+    bad = (pairs < 0) | (pairs >= n)
+    if bad.any():
+        i = int(np.argwhere(bad)[0][0])
+        raise ConfigError(f"{field}: pair {tuple(int(x) for x in pairs[i])} names an unknown asset "
+                          f"(assets are 0..{n - 1})")
+    loops = pairs[:, 0] == pairs[:, 1]
+    if loops.any():
+        i = int(np.flatnonzero(loops)[0])
+        raise ConfigError(f"{field}: pair {tuple(int(x) for x in pairs[i])} is a self loop")
+
+
+def _depths(n: int, deps: np.ndarray) -> np.ndarray:
+    """Depth of each asset in the dependency DAG (Kahn's algorithm); ConfigError on a cycle."""
+    depth = np.zeros(n, dtype=np.int64)
+    if deps.size == 0:
+        return depth
+    child, parent = deps[:, 0], deps[:, 1]
+    indegree = np.bincount(child, minlength=n)
+    frontier = np.flatnonzero(indegree == 0)
+    order = np.argsort(parent, kind="stable")
+    starts = np.searchsorted(parent[order], np.arange(n + 1))
+    seen = 0
+    while frontier.size:
+        seen += frontier.size
+        nxt = []
+        for p in frontier:
+            for e in order[starts[p]:starts[p + 1]]:
+                c = child[e]
+                depth[c] = max(depth[c], depth[p] + 1)
+                indegree[c] -= 1
+                if indegree[c] == 0:
+                    nxt.append(c)
+        frontier = np.asarray(nxt, dtype=np.int64)
+    if seen < n:
+        cyclic = np.flatnonzero(indegree > 0)
+        raise ConfigError(f"dependencies: the dependency graph has a cycle through assets {cyclic[:10].tolist()}")
+    return depth
+
+
+def build_graphs(config: MaintenanceConfig) -> Graphs:
+    """Dependency graph, network graph and service assets for ``config``."""
+    n = config.num_assets
+    if config.topology == "complete":
+        deps = np.zeros((0, 2), dtype=np.int64)
+    elif config.topology == "star":
+        deps = np.stack([np.arange(1, n), np.zeros(n - 1, dtype=np.int64)], axis=1)
+    elif config.topology == "tree":
+        children = np.arange(1, n)
+        deps = np.stack([children, (children - 1) // config.branching], axis=1)
+    else:
+        deps = np.asarray(config.dependencies, dtype=np.int64).reshape(-1, 2)
+        _check_pairs(deps, n, "dependencies")
+    deps = deps.astype(np.int64)
+    depth = _depths(n, deps)
+
+    if config.network_edges is not None:
+        und = np.asarray(config.network_edges, dtype=np.int64).reshape(-1, 2)
+        _check_pairs(und, n, "network_edges")
+    elif config.topology == "complete":
+        src, dst = np.triu_indices(n, k=1)
+        und = np.stack([src, dst], axis=1)
+    else:
+        und = deps
+    if und.size:
+        both = np.concatenate([und, und[:, ::-1]], axis=0)
+        both = np.unique(both, axis=0)
+        edge_index = np.ascontiguousarray(both.T)
+    else:
+        edge_index = np.zeros((2, 0), dtype=np.int64)
+
+    if config.service_assets is not None:
+        service = np.asarray(config.service_assets, dtype=np.int64)
+        if service.size == 0:
+            raise ConfigError("service_assets: must name at least one asset")
+        bad = (service < 0) | (service >= n)
+        if bad.any():
+            raise ConfigError(f"service_assets: {int(service[bad][0])} is an unknown asset (assets are 0..{n - 1})")
+        service = np.unique(service)
+    else:
+        is_parent = np.zeros(n, dtype=bool)
+        is_parent[deps[:, 1]] = True
+        service = np.flatnonzero(~is_parent)
+
+    levels = []
+    if deps.size:
+        edge_depth = depth[deps[:, 0]]
+        for d in range(1, int(depth.max()) + 1):
+            sel = edge_depth == d
+            levels.append((deps[sel, 0].copy(), deps[sel, 1].copy()))
+    return Graphs(np.ascontiguousarray(deps.T), edge_index, service, tuple(levels))
+
+
+class MaintenanceCore:
+    """The simulator's mechanics, with no framework base class.
+
+    Use :meth:`reset` then :meth:`step` with an ``[N]`` integer action array.
+    The observation buffer :attr:`obs` (``[N, F]`` float32) is updated in place
+    every step; treat it as read-only (copy it to keep it).
+    """
+
+    def __init__(self, config: MaintenanceConfig | None = None):
+        self.config = config or MaintenanceConfig()
+        c = self.config
+        self.num_assets = c.num_assets
+        self.graphs = build_graphs(c)
+        self._costs = np.asarray(c.action_costs, dtype=np.float64)
+        # Mean fall at condition 1 such that the life-average fall is wear_mean:
+        # life = integral of rul_nominal dc / (mu0 (1 + k (1 - c))) = rul_nominal ln(1 + k) / (mu0 k).
+        k = c.wear_acceleration
+        self._wear0 = c.wear_mean * (np.log1p(k) / k if k > 0 else 1.0)
+        self.obs_dim = _N_DYNAMIC + (c.num_assets if c.include_asset_id else 0)
+        self.obs = np.zeros((c.num_assets, self.obs_dim), dtype=np.float32)
+        if c.include_asset_id:
+            self.obs[:, _N_DYNAMIC:] = np.eye(c.num_assets, dtype=np.float32)
+        self._service = self.graphs.service_assets
+        self.rng = np.random.default_rng()
+        self.t = 0
+        self._started = False
+
+    # ------------------------------------------------------------------ state
+    def reset(self, seed: int | None = None) -> np.ndarray:
+        """Start a new episode; all randomness comes from ``np.random.default_rng(seed)``."""
+        c = self.config
+        n = self.num_assets
+        self.rng = np.random.default_rng(seed)
+        self.rul = self.rng.uniform(c.rul_init_low, c.rul_init_high, size=(n, NUM_COMPONENTS))
+        self.repairs = np.zeros((n, NUM_COMPONENTS), dtype=np.int64)
+        self.failed = np.zeros((n, NUM_COMPONENTS), dtype=bool)
+        self.up = np.ones(n, dtype=bool)
+        self.usable = np.ones(n, dtype=bool)
+        self.requested = np.zeros(n, dtype=bool)
+        self.served = np.zeros(n, dtype=bool)
+        self.t = 0
+        self._started = True
+        self.last_cost = 0.0
+        self.last_reward = 0.0
+        self.last_availability = 1.0
+        self._write_obs()
+        return self.obs
+
+    @property
+    def done(self) -> bool:
+        """True once ``episode_length`` steps have been played."""
+        return self.t >= self.config.episode_length
+
+    def validate_actions(self, actions: np.ndarray) -> np.ndarray:
+        """Return ``actions`` as int64 ``[N]``; ValueError naming the first bad entry."""
+        a = np.asarray(actions)
+        if a.shape != (self.num_assets,):
+            raise ValueError(f"actions: expected shape ({self.num_assets},), got {a.shape}")
+        if not np.issubdtype(a.dtype, np.integer):
+            raise ValueError(f"actions: expected integer action ids, got dtype {a.dtype}")
+        bad = (a < 0) | (a >= NUM_ACTIONS)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ValueError(f"actions: asset {i} has action {int(a[i])}, valid actions are 0..{NUM_ACTIONS - 1}")
+        return a.astype(np.int64, copy=False)
+
+    def step(self, actions: np.ndarray) -> float:
+        """Advance one step with one action per asset; returns the shared reward."""
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        if self.done:
+            raise RuntimeError("the episode is over (episode_length reached); call reset()")
+        c = self.config
+        a = self.validate_actions(actions)
+        rng = self.rng
+        n = self.num_assets
+
+        # Workforce: a random subset of at most crew_limit requests is served.
+        requested = a != 0
+        n_requested = int(requested.sum())
+        if n_requested > c.crew_limit:
+            candidates = np.flatnonzero(requested)
+            served = np.zeros(n, dtype=bool)
+            served[rng.choice(candidates, size=c.crew_limit, replace=False)] = True
+        else:
+            served = requested
+
+        # Maintenance, completed within the step.
+        if served.any():
+            ops = ACTION_OPS[a] * served[:, None]
+            replace = ops == _REPLACE
+            if replace.any():
+                k = int(replace.sum())
+                self.rul[replace] = rng.uniform(c.rul_init_low, c.rul_init_high, size=k)
+                self.repairs[replace] = 0
+                self.failed[replace] = False
+            repair = ops == _REPAIR
+            if repair.any():
+                self.repairs[repair] += 1
+                eps = c.repair_base ** self.repairs[repair]
+                self.rul[repair] += eps * (c.rul_nominal - self.rul[repair])
+                self.failed[repair] = False
+
+        # Degradation of working components: gradual wear plus sudden breakdown.
+        wear = rng.gamma(c.wear_shape, self._wear0 / c.wear_shape, size=(n, NUM_COMPONENTS))
+        shock = rng.random((n, NUM_COMPONENTS))
+        working = ~self.failed
+        if c.wear_acceleration:
+            age = 1.0 - np.clip(self.rul * (1.0 / c.rul_nominal), 0.0, 1.0)
+            wear *= 1.0 + c.wear_acceleration * age
+        rul = self.rul - wear
+        condition = np.clip(rul * (1.0 / c.rul_nominal), 0.0, 1.0)
+        hazard = c.hazard_max * (1.0 - condition) ** c.hazard_power
+        broke = working & ((rul <= 0.0) | (shock < hazard))
+        self.rul = np.where(working & ~broke, rul, np.where(broke, 0.0, self.rul))
+        self.failed |= broke
+
+        # Operational status along the dependency graph.
+        up = ~(self.failed[:, 0] | self.failed[:, 1])
+        usable = up.copy()
+        for child, parent in self.graphs.levels:
+            blocked = child[~usable[parent]]
+            if blocked.size:
+                usable[blocked] = False
+        self.up, self.usable = up, usable
+        self.requested, self.served = requested, served
+
+        charged = requested if c.charge_unserved else served
+        cost = float(self._costs[a[charged]].sum())
+        reward = -c.alpha * cost - c.beta * float(n - usable.sum())
+        self.t += 1
+        self.last_cost = cost
+        self.last_reward = reward
+        self.last_availability = float(usable[self._service].mean())
+        self._write_obs()
+        return reward
+
+    def _write_obs(self) -> None:
+        c = self.config
+        obs = self.obs
+        n = self.num_assets
+        noise = self.rng.normal(0.0, c.sensor_noise, size=(n, NUM_COMPONENTS)) if c.sensor_noise else 0.0
+        obs[:, 0:2] = self.rul * (1.0 / c.rul_nominal) + noise
+        obs[:, 2:4] = self.failed
+        obs[:, 4:6] = self.repairs * 0.2
+        obs[:, 6] = self.up
+        obs[:, 7] = self.usable
+        obs[:, 8] = self.t / c.episode_length
+
+    # ------------------------------------------------------------- interface
+    @property
+    def edge_index(self) -> np.ndarray:
+        """``[2, E]`` network graph (both directions) for GCN critics and commMAAC."""
+        return self.graphs.edge_index
+
+    @property
+    def dependency_edges(self) -> np.ndarray:
+        """``[2, D]``: row 0 an asset, row 1 the asset it depends on."""
+        return self.graphs.dependency_edges
+
+    @property
+    def service_assets(self) -> np.ndarray:
+        """Assets whose usability defines availability."""
+        return self._service
+
+    def global_state(self) -> np.ndarray:
+        """A copy of all assets' observations, ``[N, F]``."""
+        return self.obs.copy()

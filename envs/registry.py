@@ -1,0 +1,61 @@
+"""Name -> simulator package registry, and the protocol each package follows.
+
+A YAML config names its environment in one section::
+
+    env:
+      name: maintenance          # a key of ENV_PACKAGES
+      config: {topology: star}   # fields of that package's CONFIG_CLASS
+
+Each package named in :data:`ENV_PACKAGES` exposes, at module level:
+
+``CONFIG_CLASS``
+    the frozen config dataclass of the env (validated by
+    :func:`envs.common.from_mapping`).
+``parallel_env(**config)``
+    a PettingZoo ``ParallelEnv`` (``gym_env`` for single-agent simulators).
+``BASELINES``
+    a tuple of heuristic policy names accepted by ``run_baseline``.
+``run_baseline(config, policy, seeds, progress=None) -> list[dict[str, float]]``
+    plays one episode per reset seed in ``seeds`` with the named heuristic and
+    returns one ``{metric_name: value}`` dict per episode (metric names from
+    SPEC.md). ``progress`` is an optional callable ``progress(done, total)``.
+``plot_baseline(config, policy, seed, path) -> None`` (optional)
+    draws a PNG of one episode of the heuristic.
+
+The registry imports packages lazily so that ``coopmarl baseline`` on one
+domain does not import the others.
+"""
+
+from __future__ import annotations
+
+import importlib
+from types import ModuleType
+from typing import Any
+
+from envs.common.config import ConfigError, from_mapping
+
+ENV_PACKAGES: dict[str, str] = {
+    "maintenance": "envs.maintenance",
+    "warehouse": "envs.warehouse",
+    "binpack": "envs.binpack",
+    "referential": "envs.referential",
+    "carousel": "envs.referential.carousel",
+}
+
+
+def get_env_package(name: str) -> ModuleType:
+    """Import the simulator package registered as ``name``; ConfigError if unknown."""
+    if name not in ENV_PACKAGES:
+        raise ConfigError(f"env.name: {name!r} is not one of {sorted(ENV_PACKAGES)}")
+    try:
+        return importlib.import_module(ENV_PACKAGES[name])
+    except ModuleNotFoundError as err:
+        if err.name and ENV_PACKAGES[name].startswith(err.name):
+            raise ConfigError(f"env.name: {name!r} is registered but its simulator is not built yet") from None
+        raise
+
+
+def make_env_config(name: str, config: dict[str, Any] | None, prefix: str = "env.config") -> Any:
+    """Validated config dataclass of env ``name`` from a plain mapping."""
+    package = get_env_package(name)
+    return from_mapping(package.CONFIG_CLASS, config or {}, prefix=prefix)
