@@ -195,6 +195,10 @@ class TurnTakingGames(ParallelEnv):
             self.agents = []
         return obs, rewards, terminations, truncations, infos
 
+    def render(self) -> None:
+        """No render modes: images and messages are in the observations."""
+        return None
+
     def close(self) -> None:
         pass
 
@@ -261,6 +265,10 @@ class ReferentialAECEnv(AECEnv):
             self.agent_selection = "speaker"
         self.infos = {a: self._game._info(a) for a in self.agents}
         self._accumulate_rewards()
+
+    def render(self) -> None:
+        """No render modes: images and messages are in the observations."""
+        return None
 
     def close(self) -> None:
         pass
