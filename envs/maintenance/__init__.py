@@ -13,14 +13,16 @@ from envs.maintenance.core import (
     MaintenanceCore,
     build_graphs,
 )
+from envs.maintenance.env import MaintenanceParallelEnv, parallel_env
 from envs.maintenance.evaluation import METRICS, EpisodeRecorder, run_baseline, run_episode
 from envs.maintenance.heuristics import HEURISTICS, corrective, preventive
+from envs.maintenance.plot import plot_baseline, plot_trace
 
 CONFIG_CLASS = MaintenanceConfig
 BASELINES = tuple(HEURISTICS)
 
 __all__ = [
     "ACTION_COSTS", "ACTION_NAMES", "NUM_ACTIONS", "OBS_FIELDS", "MaintenanceConfig", "MaintenanceCore",
-    "build_graphs", "METRICS", "EpisodeRecorder", "run_baseline", "run_episode", "HEURISTICS",
-    "corrective", "preventive", "CONFIG_CLASS", "BASELINES",
+    "build_graphs", "MaintenanceParallelEnv", "parallel_env", "METRICS", "EpisodeRecorder", "run_baseline", "run_episode", "HEURISTICS",
+    "corrective", "preventive", "plot_baseline", "plot_trace", "CONFIG_CLASS", "BASELINES",
 ]

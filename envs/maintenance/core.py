@@ -61,6 +61,7 @@ Arguments: see :class:`MaintenanceConfig`. Version history: v0, first release.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Literal, Optional
 
@@ -91,6 +92,8 @@ ACTION_OPS = np.array(
      [_REPLACE, _REPLACE], [_REPAIR, _NONE], [_REPAIR, _REPAIR]],
     dtype=np.int8,
 )
+_REPLACE_MASK = ACTION_OPS == _REPLACE  # [7, 2] bool
+_REPAIR_MASK = ACTION_OPS == _REPAIR
 #: Replacement action for each (replace c1?, replace c2?) pair.
 REPLACE_ACTION = np.array([[0, 3], [1, 4]], dtype=np.int64)
 #: Repair action for each (repair c1?, repair c2?) pair.
@@ -148,7 +151,7 @@ class MaintenanceConfig:
     wear_acceleration: float = 0.5
     """Wear speeds up with age: the mean fall at condition ``c`` is proportional
     to ``1 + wear_acceleration * (1 - c)``, scaled so that the average fall over a
-    new component's life is still ``wear_mean``."""
+    new component's life is still about ``wear_mean`` (exact in continuous time)."""
     hazard_max: float = 0.5
     """Sudden-breakdown probability per step of a component at condition 0."""
     hazard_power: float = 10.0
@@ -203,8 +206,6 @@ class Graphs:
 
     dependency_edges: np.ndarray
     """``[2, D]`` int64: row 0 the asset, row 1 the asset it depends on."""
-    edge_index: np.ndarray
-    """``[2, E]`` int64: the undirected network graph, both directions, no self loops."""
     service_assets: np.ndarray
     """Indices of the assets that count towards availability."""
     levels: tuple[tuple[np.ndarray, np.ndarray], ...]
@@ -253,8 +254,9 @@ def _depths(n: int, deps: np.ndarray) -> np.ndarray:
     return depth
 
 
+@functools.lru_cache(maxsize=16)
 def build_graphs(config: MaintenanceConfig) -> Graphs:
-    """Dependency graph, network graph and service assets for ``config``."""
+    """Dependency graph, its topological levels and the service assets (cached per config)."""
     n = config.num_assets
     if config.topology == "complete":
         deps = np.zeros((0, 2), dtype=np.int64)
@@ -270,19 +272,7 @@ def build_graphs(config: MaintenanceConfig) -> Graphs:
     depth = _depths(n, deps)
 
     if config.network_edges is not None:
-        und = np.asarray(config.network_edges, dtype=np.int64).reshape(-1, 2)
-        _check_pairs(und, n, "network_edges")
-    elif config.topology == "complete":
-        src, dst = np.triu_indices(n, k=1)
-        und = np.stack([src, dst], axis=1)
-    else:
-        und = deps
-    if und.size:
-        both = np.concatenate([und, und[:, ::-1]], axis=0)
-        both = np.unique(both, axis=0)
-        edge_index = np.ascontiguousarray(both.T)
-    else:
-        edge_index = np.zeros((2, 0), dtype=np.int64)
+        _check_pairs(np.asarray(config.network_edges, dtype=np.int64).reshape(-1, 2), n, "network_edges")
 
     if config.service_assets is not None:
         service = np.asarray(config.service_assets, dtype=np.int64)
@@ -303,7 +293,35 @@ def build_graphs(config: MaintenanceConfig) -> Graphs:
         for d in range(1, int(depth.max()) + 1):
             sel = edge_depth == d
             levels.append((deps[sel, 0].copy(), deps[sel, 1].copy()))
-    return Graphs(np.ascontiguousarray(deps.T), edge_index, service, tuple(levels))
+    return Graphs(_frozen(np.ascontiguousarray(deps.T)), _frozen(service),
+                  tuple((_frozen(c), _frozen(p)) for c, p in levels))
+
+
+def _frozen(array: np.ndarray) -> np.ndarray:
+    """Mark a cached array read-only so no caller can corrupt the cache."""
+    array.flags.writeable = False
+    return array
+
+
+@functools.lru_cache(maxsize=16)
+def network_edge_index(config: MaintenanceConfig) -> np.ndarray:
+    """``[2, E]`` int64 undirected network graph (both directions, no self loops).
+
+    Built on first use and cached per config: for ``complete`` it is K_N,
+    which has N(N-1) directed edges.
+    """
+    n = config.num_assets
+    if config.network_edges is None and config.topology == "complete":
+        src, dst = np.nonzero(~np.eye(n, dtype=bool))
+        return _frozen(np.stack([src, dst]).astype(np.int64))
+    if config.network_edges is not None:
+        und = np.asarray(config.network_edges, dtype=np.int64).reshape(-1, 2)
+    else:
+        und = build_graphs(config).dependency_edges.T
+    if und.size == 0:
+        return _frozen(np.zeros((2, 0), dtype=np.int64))
+    both = np.unique(np.concatenate([und, und[:, ::-1]], axis=0), axis=0)
+    return _frozen(np.ascontiguousarray(both.T))
 
 
 class MaintenanceCore:
@@ -324,13 +342,16 @@ class MaintenanceCore:
         # life = integral of rul_nominal dc / (mu0 (1 + k (1 - c))) = rul_nominal ln(1 + k) / (mu0 k).
         k = c.wear_acceleration
         self._wear0 = c.wear_mean * (np.log1p(k) / k if k > 0 else 1.0)
+        self._wear_scale = self._wear0 / c.wear_shape
+        self._inv_nominal = 1.0 / c.rul_nominal
         self.obs_dim = _N_DYNAMIC + (c.num_assets if c.include_asset_id else 0)
         self.obs = np.zeros((c.num_assets, self.obs_dim), dtype=np.float32)
         if c.include_asset_id:
             self.obs[:, _N_DYNAMIC:] = np.eye(c.num_assets, dtype=np.float32)
         self._service = self.graphs.service_assets
+        self._all_service = self._service.size == c.num_assets
         self.rng = np.random.default_rng()
-        self.t = 0
+        self.t = c.episode_length  # step() before reset() is an error
         self._started = False
 
     # ------------------------------------------------------------------ state
@@ -351,6 +372,7 @@ class MaintenanceCore:
         self.last_cost = 0.0
         self.last_reward = 0.0
         self.last_availability = 1.0
+        self.obs[:, 4:6] = 0.0
         self._write_obs()
         return self.obs
 
@@ -360,97 +382,112 @@ class MaintenanceCore:
         return self.t >= self.config.episode_length
 
     def validate_actions(self, actions: np.ndarray) -> np.ndarray:
-        """Return ``actions`` as int64 ``[N]``; ValueError naming the first bad entry."""
+        """Return ``actions`` as an integer ``[N]`` array; ValueError naming the first bad entry."""
         a = np.asarray(actions)
         if a.shape != (self.num_assets,):
             raise ValueError(f"actions: expected shape ({self.num_assets},), got {a.shape}")
-        if not np.issubdtype(a.dtype, np.integer):
+        if a.dtype.kind not in "iu":
             raise ValueError(f"actions: expected integer action ids, got dtype {a.dtype}")
-        bad = (a < 0) | (a >= NUM_ACTIONS)
-        if bad.any():
+        if a.min() < 0 or a.max() >= NUM_ACTIONS:
+            bad = (a < 0) | (a >= NUM_ACTIONS)
             i = int(np.flatnonzero(bad)[0])
             raise ValueError(f"actions: asset {i} has action {int(a[i])}, valid actions are 0..{NUM_ACTIONS - 1}")
-        return a.astype(np.int64, copy=False)
+        return a
 
     def step(self, actions: np.ndarray) -> float:
-        """Advance one step with one action per asset; returns the shared reward."""
-        if not self._started:
-            raise RuntimeError("call reset() before step()")
-        if self.done:
+        """Advance one step with one action per asset; returns the shared reward.
+
+        Written as a short sequence of whole-array operations (no loop over
+        assets): at N = 9 the cost is dominated by numpy's per-call overhead,
+        so each line here is one deliberate call.
+        """
+        if self.t >= self.config.episode_length:
+            if not self._started:
+                raise RuntimeError("call reset() before step()")
             raise RuntimeError("the episode is over (episode_length reached); call reset()")
         c = self.config
         a = self.validate_actions(actions)
         rng = self.rng
-        n = self.num_assets
 
-        # Workforce: a random subset of at most crew_limit requests is served.
+        # Workforce: a uniformly random subset of at most crew_limit requests is served.
         requested = a != 0
-        n_requested = int(requested.sum())
+        n_requested = np.count_nonzero(requested)
         if n_requested > c.crew_limit:
             candidates = np.flatnonzero(requested)
-            served = np.zeros(n, dtype=bool)
-            served[rng.choice(candidates, size=c.crew_limit, replace=False)] = True
+            if c.crew_limit:
+                keys = rng.random(n_requested)
+                chosen = candidates[np.argpartition(keys, c.crew_limit - 1)[: c.crew_limit]]
+            else:
+                chosen = candidates[:0]
+            served = np.zeros(self.num_assets, dtype=bool)
+            served[chosen] = True
+            served_actions = a * served
         else:
             served = requested
+            served_actions = a
 
-        # Maintenance, completed within the step.
-        if served.any():
-            ops = ACTION_OPS[a] * served[:, None]
-            replace = ops == _REPLACE
+        # Maintenance, completed within the step (before this step's wear).
+        if n_requested and c.crew_limit:
+            replace = _REPLACE_MASK[served_actions]
             if replace.any():
-                k = int(replace.sum())
-                self.rul[replace] = rng.uniform(c.rul_init_low, c.rul_init_high, size=k)
+                self.rul[replace] = rng.uniform(c.rul_init_low, c.rul_init_high, size=np.count_nonzero(replace))
                 self.repairs[replace] = 0
-                self.failed[replace] = False
-            repair = ops == _REPAIR
+            repair = _REPAIR_MASK[served_actions]
             if repair.any():
                 self.repairs[repair] += 1
                 eps = c.repair_base ** self.repairs[repair]
                 self.rul[repair] += eps * (c.rul_nominal - self.rul[repair])
-                self.failed[repair] = False
+            self.obs[:, 4:6] = self.repairs * 0.2
 
-        # Degradation of working components: gradual wear plus sudden breakdown.
-        wear = rng.gamma(c.wear_shape, self._wear0 / c.wear_shape, size=(n, NUM_COMPONENTS))
-        shock = rng.random((n, NUM_COMPONENTS))
-        working = ~self.failed
+        # Degradation: gradual (optionally accelerating) wear plus sudden breakdown.
+        # Failed components have RUL 0, so their "new" RUL is negative and they stay failed.
+        rul = self.rul
+        wear = rng.gamma(c.wear_shape, self._wear_scale, size=rul.shape)
+        shock = rng.random(rul.shape)
         if c.wear_acceleration:
-            age = 1.0 - np.clip(self.rul * (1.0 / c.rul_nominal), 0.0, 1.0)
-            wear *= 1.0 + c.wear_acceleration * age
-        rul = self.rul - wear
-        condition = np.clip(rul * (1.0 / c.rul_nominal), 0.0, 1.0)
-        hazard = c.hazard_max * (1.0 - condition) ** c.hazard_power
-        broke = working & ((rul <= 0.0) | (shock < hazard))
-        self.rul = np.where(working & ~broke, rul, np.where(broke, 0.0, self.rul))
-        self.failed |= broke
+            # factor = 1 + k * (1 - min(condition, 1))
+            wear *= (1.0 + c.wear_acceleration) - c.wear_acceleration * np.minimum(rul * self._inv_nominal, 1.0)
+        rul = rul - wear
+        hazard = np.maximum(1.0 - rul * self._inv_nominal, 0.0) ** c.hazard_power
+        hazard *= c.hazard_max
+        failed = (rul <= 0.0) | (shock < hazard)
+        rul[failed] = 0.0
+        self.rul, self.failed = rul, failed
 
         # Operational status along the dependency graph.
-        up = ~(self.failed[:, 0] | self.failed[:, 1])
-        usable = up.copy()
-        for child, parent in self.graphs.levels:
-            blocked = child[~usable[parent]]
-            if blocked.size:
-                usable[blocked] = False
+        up = ~(failed[:, 0] | failed[:, 1])
+        usable = up
+        if self.graphs.levels:
+            usable = up.copy()
+            for child, parent in self.graphs.levels:
+                blocked = child[~usable[parent]]
+                if blocked.size:
+                    usable[blocked] = False
         self.up, self.usable = up, usable
         self.requested, self.served = requested, served
 
-        charged = requested if c.charge_unserved else served
-        cost = float(self._costs[a[charged]].sum())
-        reward = -c.alpha * cost - c.beta * float(n - usable.sum())
+        cost = float(self._costs[a if c.charge_unserved else served_actions].sum())
+        n_usable = np.count_nonzero(usable)
+        reward = -c.alpha * cost - c.beta * (self.num_assets - n_usable)
         self.t += 1
         self.last_cost = cost
         self.last_reward = reward
-        self.last_availability = float(usable[self._service].mean())
+        if self._all_service:
+            self.last_availability = n_usable / self.num_assets
+        else:
+            self.last_availability = np.count_nonzero(usable[self._service]) / self._service.size
         self._write_obs()
         return reward
 
     def _write_obs(self) -> None:
+        """Refresh the dynamic columns of :attr:`obs` (sensor noise is drawn here)."""
         c = self.config
         obs = self.obs
-        n = self.num_assets
-        noise = self.rng.normal(0.0, c.sensor_noise, size=(n, NUM_COMPONENTS)) if c.sensor_noise else 0.0
-        obs[:, 0:2] = self.rul * (1.0 / c.rul_nominal) + noise
+        reading = self.rul * self._inv_nominal
+        if c.sensor_noise:
+            reading += c.sensor_noise * self.rng.standard_normal(reading.shape)
+        obs[:, 0:2] = reading
         obs[:, 2:4] = self.failed
-        obs[:, 4:6] = self.repairs * 0.2
         obs[:, 6] = self.up
         obs[:, 7] = self.usable
         obs[:, 8] = self.t / c.episode_length
@@ -459,7 +496,7 @@ class MaintenanceCore:
     @property
     def edge_index(self) -> np.ndarray:
         """``[2, E]`` network graph (both directions) for GCN critics and commMAAC."""
-        return self.graphs.edge_index
+        return network_edge_index(self.config)
 
     @property
     def dependency_edges(self) -> np.ndarray:

@@ -1,0 +1,210 @@
+"""The ``coopmarl`` command line.
+
+Exit codes: 0 success, 2 bad input (config, arguments, checkpoint), 1 other
+failure. Every metrics-reporting command accepts ``--json`` and then prints
+exactly one JSON object on stdout (progress goes to stderr).
+
+Ray and torch are imported only by the commands that need them, so
+``coopmarl baseline`` starts quickly.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Sequence
+from typing import Any
+
+from envs.common.config import ConfigError
+
+EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
+
+#: Subcommands of SPEC.md that are not built yet -> the issue that builds them.
+NOT_BUILT = {
+    "train": "one training run (issue #3, centralised-critic actor-critic on RLlib)",
+    "tune": "Ray Tune sweeps (issue #3; clusters and --resume: issue #4)",
+    "evaluate": "trained-policy evaluation beside the heuristics (issue #3)",
+    "export": "actor-only policy export (issue #4)",
+    "infer": "running an exported policy without Ray (issue #4)",
+    "replay": "replaying a tuned trial's exact config and seed (issue #4)",
+}
+
+
+class BadInput(Exception):
+    """A user error: exits with code 2 and the message."""
+
+
+# ---------------------------------------------------------------- progress
+class Progress:
+    """A minimal progress bar on stderr (a line per 10% when stderr is not a terminal)."""
+
+    def __init__(self, label: str, enabled: bool = True):
+        self.label = label
+        self.enabled = enabled
+        self.tty = sys.stderr.isatty()
+        self.start = time.perf_counter()
+        self._last_decile = -1
+
+    def __call__(self, done: int, total: int) -> None:
+        if not self.enabled or total <= 0:
+            return
+        frac = done / total
+        elapsed = time.perf_counter() - self.start
+        if self.tty:
+            bar = "#" * int(30 * frac)
+            sys.stderr.write(f"\r{self.label} [{bar:<30}] {done}/{total} {elapsed:6.1f}s")
+            if done == total:
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+        else:
+            decile = int(10 * frac)
+            if decile != self._last_decile:
+                self._last_decile = decile
+                print(f"{self.label}: {done}/{total} episodes ({elapsed:.1f}s)", file=sys.stderr, flush=True)
+
+
+# ----------------------------------------------------------------- helpers
+def _metrics_table(title: str, metrics: dict[str, dict[str, float]], seed_std: dict[str, float] | None) -> str:
+    lines = [title, f"{'metric':<24}{'mean':>12}{'std':>12}{'n':>7}" + (f"{'std(seeds)':>12}" if seed_std else "")]
+    for name, m in metrics.items():
+        row = f"{name:<24}{m['mean']:>12.4f}{m['std']:>12.4f}{m['n']:>7d}"
+        if seed_std:
+            row += f"{seed_std[name]:>12.4f}"
+        lines.append(row)
+    return "\n".join(lines)
+
+
+def _positive(name: str, value: int, minimum: int = 1) -> int:
+    if value < minimum:
+        raise BadInput(f"{name}: {value} must be >= {minimum}")
+    return value
+
+
+# ---------------------------------------------------------------- baseline
+def cmd_baseline(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from envs.common.stats import episode_seeds, summarise
+    from envs.registry import get_env_package
+    from rllib_ext.experiment import load_experiment
+
+    _positive("--episodes", args.episodes)
+    _positive("--seeds", args.seeds)
+    exp = load_experiment(args.config, args.set)
+    package = get_env_package(exp.env.name)
+    if args.policy not in package.BASELINES:
+        raise BadInput(f"--policy: {args.policy!r} is not a {exp.env.name} heuristic; choose from {list(package.BASELINES)}")
+
+    run_seeds = [args.seed + k for k in range(args.seeds)]
+    per_episode: list[dict[str, float]] = []
+    seed_means: list[dict[str, float]] = []
+    progress = Progress(f"{exp.env.name}/{args.policy}", enabled=not args.quiet)
+    total = args.episodes * args.seeds
+    for k, run_seed in enumerate(run_seeds):
+        offset = k * args.episodes
+
+        def report(done: int, _n: int, offset: int = offset) -> None:
+            progress(offset + done, total)
+
+        episodes = package.run_baseline(exp.env.config, args.policy, episode_seeds(run_seed, args.episodes), report)
+        per_episode.extend(episodes)
+        seed_means.append({name: m["mean"] for name, m in summarise(episodes).items()})
+
+    metrics = summarise(per_episode)
+    seed_std = None
+    if args.seeds > 1:
+        seed_std = {name: float(np.std([s[name] for s in seed_means])) for name in metrics}
+
+    if args.plot:
+        if not hasattr(package, "plot_baseline"):
+            raise BadInput(f"--plot: the {exp.env.name} simulator has no baseline plot")
+        kwargs: dict[str, Any] = {} if args.plot_asset is None else {"asset": args.plot_asset}
+        try:
+            package.plot_baseline(exp.env.config, args.policy, episode_seeds(args.seed, 1)[0], args.plot, **kwargs)
+        except TypeError as err:
+            raise BadInput(f"--plot-asset: not supported by the {exp.env.name} plot ({err})") from None
+        if not args.json:
+            print(f"figure written to {args.plot}", file=sys.stderr)
+
+    if args.json:
+        out = {
+            "policy": args.policy,
+            "episodes": total,
+            "seed": args.seed,
+            "metrics": metrics,
+            "env": exp.env.name,
+            "seeds": run_seeds,
+        }
+        if args.seeds > 1:
+            out["seed_means"] = seed_means
+        print(json.dumps(out))
+    else:
+        title = (f"{exp.env.name} / {args.policy}: {args.episodes} episodes x {args.seeds} seed(s) "
+                 f"(seeds {run_seeds[0]}..{run_seeds[-1]})")
+        print(_metrics_table(title, metrics, seed_std))
+    return EXIT_OK
+
+
+def cmd_not_built(args: argparse.Namespace) -> int:
+    what = NOT_BUILT[args.command]
+    print(f"coopmarl {args.command}: not implemented yet: {what}.", file=sys.stderr)
+    return EXIT_FAILURE
+
+
+# ------------------------------------------------------------------ parser
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="coopmarl",
+        description="Cooperative multi-agent RL for industrial domains on Ray RLlib and Tune.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    def add_set(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--set", action="append", default=[], metavar="dotted.key=value",
+                       help="override a YAML field (value parsed as YAML); repeatable")
+
+    p = sub.add_parser("baseline", help="run a heuristic and print the domain metrics table")
+    p.add_argument("config", metavar="CONFIG.yaml", help="experiment YAML with an env section")
+    p.add_argument("--policy", required=True, help="heuristic name (e.g. corrective, preventive)")
+    p.add_argument("--episodes", type=int, default=100, help="episodes per seed (default 100)")
+    p.add_argument("--seeds", type=int, default=1, help="number of seeds, starting at --seed (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.add_argument("--plot", metavar="OUT.png", help="draw one episode of the heuristic to a PNG")
+    p.add_argument("--plot-asset", type=int, default=None, help="asset to draw with --plot (maintenance)")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    add_set(p)
+    p.set_defaults(func=cmd_baseline)
+
+    helps = {
+        "train": "one training run (one seed, no sweep)",
+        "tune": "a Ray Tune sweep [--address auto|HOST:PORT] [--resume]",
+        "evaluate": "domain metrics of a trained policy next to the heuristics",
+        "export": "write an actor-only artefact (no critic, no Ray needed to load)",
+        "infer": "run an exported artefact in the simulator with local observations only",
+        "replay": "re-run the best (or named) trial's exact config and seed",
+    }
+    for name, text in helps.items():
+        p = sub.add_parser(name, help=f"{text} [not implemented yet]")
+        p.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+        p.set_defaults(func=cmd_not_built)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (BadInput, ConfigError) as err:
+        print(f"coopmarl {args.command}: error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"coopmarl {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
