@@ -114,6 +114,7 @@ class ImageDataset:
     metadata: Mapping[str, Any] = field(default_factory=dict)
     """``dataset``, ``data_dir``, ``files``, ``split_seed``, ``split_sizes``,
     ``test_file_only`` and, when the test file was split, a ``note``."""
+    _split_cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def num_classes(self) -> int:
@@ -123,12 +124,15 @@ class ImageDataset:
         """The named split (``train``, ``validation`` or ``test``)."""
         if name not in self.split_indices:
             raise ValueError(f"split: {name!r} is not one of {list(SPLITS)}")
+        if name in self._split_cache:  # envs built from one config share the copy
+            return self._split_cache[name]
         idx = self.split_indices[name]
         images = self.images[idx]
         labels = self.labels[idx]
         images.flags.writeable = False
         labels.flags.writeable = False
-        return ImageSplit(images, labels, self.max_value)
+        self._split_cache[name] = ImageSplit(images, labels, self.max_value)
+        return self._split_cache[name]
 
 
 # ----------------------------------------------------------------- IDX reader
