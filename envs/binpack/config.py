@@ -9,7 +9,7 @@ field and the value). Build them from YAML mappings with
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, Optional
 
 from envs.common.config import require
 
@@ -75,8 +75,8 @@ class BinPackConfig:
     file ``instance_file``, one drawn uniformly per reset."""
     optimum_low: int = 2
     """``guillotine``: smallest C* drawn (inclusive). Thesis: 2."""
-    optimum_high: int = 15
-    """``guillotine``: largest C* drawn (inclusive). Thesis: 15."""
+    optimum_high: Optional[int] = None
+    """``guillotine``: largest C* drawn (inclusive); default ``bin_height``. Thesis: 15."""
     heights: tuple[int, ...] = ()
     """``fixed_demand``: the resource height c_k of every request (e.g. measured
     per-site CPU blocks); at most ``num_items`` of them."""
@@ -104,6 +104,8 @@ class BinPackConfig:
             value = getattr(self, name)
             require(1 <= value <= MAX_BIN_SIDE, name, value, f"must be in [1, {MAX_BIN_SIDE}]")
         require(self.num_items >= 1, "num_items", self.num_items, "must be >= 1")
+        if self.optimum_high is None:
+            object.__setattr__(self, "optimum_high", self.bin_height)
         if self.generator == "guillotine":
             require(1 <= self.optimum_low <= self.bin_height, "optimum_low", self.optimum_low,
                     f"must be in [1, bin_height={self.bin_height}]")

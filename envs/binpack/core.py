@@ -83,7 +83,11 @@ class BinPackCore:
         self.rng: Optional[np.random.Generator] = None
         self.file_instances: list[BinPackInstance] = []
         if cfg.generator == "file":
-            self.file_instances = load_instances(cfg.instance_file, cfg.bin_height, cfg.bin_width)
+            try:
+                self.file_instances = load_instances(cfg.instance_file, cfg.bin_height, cfg.bin_width)
+            except ValueError as err:
+                msg = str(err)
+                raise ValueError(msg if msg.startswith("instance_file") else f"instance_file {cfg.instance_file!r}: {msg}") from None
             for k, inst in enumerate(self.file_instances):
                 if inst.num_items > cfg.num_items:
                     raise ValueError(f"instance_file: instances[{k}] has {inst.num_items} items, "
