@@ -193,8 +193,10 @@ class WarehouseConfig:
         return int(math.ceil(self.time_limit_s / self.step_seconds))
 
 
-#: A small layout for tests and quick runs (4 aisles x 2 faces x 6 bays = 48 item locations).
-SMALL = dict(aisles=4, bays_per_side=6, cross_aisles=2, num_sectors=4, packing_stations=2, idle_spots=2,
+#: A small layout for tests and quick runs (4 aisles x 2 faces x 8 bays = 64 item locations), with
+#: long enough bays that most moves take a few steps.
+SMALL = dict(aisles=4, bays_per_side=8, cross_aisles=2, bay_width_m=1.0, rack_depth_m=1.0,
+             num_sectors=4, packing_stations=2, idle_spots=2,
              num_agvs=4, num_pickers=2, num_orders=10, mean_order_lines=3.0, max_order_lines=6,
              time_limit_s=3600.0)
 PRESETS = {"thesis": {}, "small": SMALL}
