@@ -161,16 +161,14 @@ class BinPackCore:
         cols, width, bin_h, rem = self.cols, self.bin_width, self.bin_height, self.remaining
         if rem == 0:
             return []
-        # span[x][k]: rows occupied anywhere in columns x .. x + k
-        span = []
-        max_d = self._max_d
-        for x in range(width):
-            acc = 0
-            row = []
-            for k in range(x, min(width, x + max_d)):
-                acc |= cols[k]
-                row.append(acc)
-            span.append(row)
+        # Sparse table of span ORs: table[k][x] = rows occupied anywhere in
+        # columns x .. x + 2^k - 1; any span is the OR of two overlapping entries.
+        table = [cols]
+        half = 1
+        while 2 * half <= self._max_d:
+            prev = table[-1]
+            table.append([prev[x] | prev[x + half] for x in range(len(prev) - half)])
+            half *= 2
         by_shape: dict[tuple[int, int], list[int]] = {}
         out = []
         seen_shapes = set()
@@ -185,21 +183,20 @@ class BinPackCore:
                 seen_shapes.add(key)
             xs = by_shape.get(key)
             if xs is None:
-                xs = []
+                level = d.bit_length() - 1
+                row, off = table[level], d - (1 << level)
                 limit = bin_h - c
+                xs = []
                 for x in range(width - d + 1):
-                    occ = span[x][d - 1]
+                    occ = row[x] | row[x + off]
                     if occ.bit_count() > limit:
                         continue
-                    if x == 0:
-                        xs.append(0)
-                        continue
-                    free = ~occ & self.full
-                    if cols[x - 1] & (free & -free):
+                    # left-adjacent: the edge, or the cell left of the lowest free row is taken
+                    if x == 0 or cols[x - 1] & ~occ & (occ + 1):
                         xs.append(x)
                 by_shape[key] = xs
             base = i * width
-            out.extend(base + x for x in xs)
+            out.extend([base + x for x in xs])
         return out
 
     def action_mask(self) -> np.ndarray:

@@ -36,7 +36,7 @@ def make_policy(name: str, config: BinPackConfig, seed: int) -> Policy:
     raise ValueError(f"--policy: {name!r} is not a bin-packing baseline; choose from {list(POLICIES)}")
 
 
-def run_episode(core: BinPackCore, policy: Policy, seed: int, record: bool = False) -> tuple[dict[str, float], list[int]]:
+def run_episode(core: BinPackCore, policy: Policy, seed: int) -> tuple[dict[str, float], list[int]]:
     """Play one episode from ``core.reset(seed)``; returns its metrics and the actions taken."""
     core.reset(seed)
     actions: list[int] = []

@@ -66,9 +66,10 @@ class BinPackEnv(gym.Env):
     def step(self, action):
         if self._over:
             raise ValueError("step: the episode is over; call reset()")
-        if not self.action_space.contains(action) and not (
-                isinstance(action, (int, np.integer)) and not isinstance(action, bool)
-                and 0 <= int(action) < self.action_space.n):
+        if isinstance(action, np.ndarray) and action.shape == ():
+            action = action.item()
+        if (isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer))
+                or not 0 <= int(action) < self.action_space.n):
             raise ValueError(f"action: {action!r} is outside the action space Discrete({self.action_space.n})")
         action = int(action)
         why = self.core.explain_illegal(action)

@@ -85,6 +85,13 @@ class Tree:
         self.root = Node(core.get_state())
 
     # ------------------------------------------------------------------ search
+    def expand_root(self) -> Node:
+        """Expand the root if needed and return it (e.g. to add Dirichlet noise to ``root.priors``)."""
+        if not self.root.expanded:
+            self._expand(self.root)
+            self.core.set_state(self.root.state)
+        return self.root
+
     def search(self, num_simulations: int | None = None) -> np.ndarray:
         """Run simulations from the root; returns visit counts over all ``core.num_actions`` actions.
 

@@ -72,6 +72,10 @@ def test_out_of_space_action_raises_naming_it():
         env.step(150)
     with pytest.raises(ValueError, match="action"):
         env.step(-1)
+    with pytest.raises(ValueError, match="action: True"):
+        env.step(True)
+    _, _, done, _, _ = env.step(np.int64(0))  # numpy integers (action_space.sample()) are fine
+    assert not done
 
 
 def test_masked_action_terminates_with_zero_or_raises():
