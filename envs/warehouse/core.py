@@ -120,10 +120,11 @@ class WarehouseConfig:
     """Largest order (fixes the observation size)."""
     time_limit_s: float = 7200.0
     """Episode truncation in warehouse seconds."""
-    pick_seconds: float = 5.0
+    pick_seconds: float = 15.0
     """Time a picker and an AGV stay put, busy, after a pick (rounded up to whole steps).
-    The thesis calls loading instantaneous; its Table 4.1 implies about one step
-    of non-idle standing per pick (docs/results/warehouse.md). 0: instantaneous."""
+    The thesis calls loading instantaneous, but with instantaneous picks both
+    heuristics run about twice as fast as Table 4.1 on this layout; 15 s (3 steps)
+    lands them on its pick rates (docs/results/warehouse.md). 0: instantaneous."""
     delivery_seconds: float = 5.0
     """Time an AGV stays at the station, busy, after a delivery (rounded up to whole steps)."""
     pick_reward: float = 0.1
@@ -406,25 +407,14 @@ class WarehouseCore:
                                      f"(enforce_masks is on)")
         return a
 
-    def step(self, targets: np.ndarray) -> np.ndarray:
-        """Advance one step; ``targets[i]`` is worker ``i``'s new target if it is at rest (``-1``: wait).
+    def _set_targets(self, workers: np.ndarray, targets: np.ndarray) -> None:
+        """Commit ``workers`` to ``targets[workers]`` (location ids)."""
+        self.target[workers] = targets[workers]
+        self.remaining[workers] = self.dist[self.node[workers], targets[workers]]
 
-        Returns the ``[W]`` rewards of the step.
-        """
-        if not self._started:
-            raise RuntimeError("call reset() before step()")
-        if self.done:
-            raise RuntimeError("the episode is over; call reset()")
-        a = self.validate_targets(targets)
+    def _move(self) -> np.ndarray:
+        """Advance every worker with a target by one step along its stored shortest path; ``[W]`` cm moved."""
         dist = self.dist
-        free = self.hold == 0
-        deciding = free & (self.target < 0) & (a >= 0)
-        if deciding.any():
-            d = np.flatnonzero(deciding)
-            self.target[d] = a[d]
-            self.remaining[d] = dist[self.node[d], a[d]]
-
-        # Movement along the stored shortest paths.
         moved = np.zeros(self.W, dtype=np.int64)
         moving = np.flatnonzero(self.target >= 0)
         if moving.size:
@@ -451,6 +441,23 @@ class WarehouseCore:
                     node = np.where(passed, nxt, node)
                 self.node[m] = node
                 self.remaining[m] = left
+        return moved
+
+    def step(self, targets: np.ndarray) -> np.ndarray:
+        """Advance one step; ``targets[i]`` is worker ``i``'s new target if it is at rest (``-1``: wait).
+
+        Returns the ``[W]`` rewards of the step.
+        """
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        if self.done:
+            raise RuntimeError("the episode is over; call reset()")
+        a = self.validate_targets(targets)
+        free = self.hold == 0
+        deciding = free & (self.target < 0) & (a >= 0)
+        if deciding.any():
+            self._set_targets(np.flatnonzero(deciding), a)
+        moved = self._move()
         self.distance_cm += moved
 
         # Picks: an AGV at rest at one of its open items and a picker at rest there.

@@ -38,7 +38,7 @@ Shortest paths (:func:`shortest_path_tables`) are computed once per layout for
 all pairs with a vectorised Bellman-Ford relaxation (every source at once) and
 stored as ``uint16`` matrices: ``dist`` (cm), ``next_hop`` (the neighbour to
 step to) and ``reach`` (the furthest node on the path a worker covers in one
-step from a node). At the thesis preset (1361 nodes) the three take 11 MB; the
+step from a node). At the thesis preset (1372 nodes) the three take 10.8 MB; the
 thesis's cached Dijkstra table took ~500 MB.
 """
 

@@ -372,12 +372,13 @@ def test_busy_workers_actions_are_ignored_and_may_be_omitted():
     assert far
     before = core.target.copy()
     waiting = [i for i in range(core.W) if core.needs_decision()[i]]
+    walked = core.distance_cm.copy()
     env.step({a: 0 for a in far})  # garbage for busy workers; deciding workers omitted (they wait)
     for a in far:
         i = env.possible_agents.index(a)
         assert core.target[i] == before[i] != 0
     for i in waiting:
-        assert core.target[i] == -1 and core.distance_cm[i] == 0
+        assert core.target[i] == -1 and core.distance_cm[i] == walked[i]
 
 
 def test_invalid_inputs_raise_value_errors_naming_the_culprit():

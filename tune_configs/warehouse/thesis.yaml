@@ -22,6 +22,6 @@ env:
     num_orders: 80
     mean_order_lines: 5.0
     max_order_lines: 12
-    pick_seconds: 5.0
+    pick_seconds: 15.0
     delivery_seconds: 5.0
     time_limit_s: 7200.0
