@@ -38,10 +38,12 @@ at ``speed_mps`` (1.66 m/s) and one step is ``step_seconds`` (5 s) of warehouse
 time. A worker commits to its target until it arrives (no re-planning on the
 way) and follows the stored shortest path; there are no collisions. After the
 moves of a step, every AGV at rest at an item location of its open order is
-loaded by a picker at rest at the same location (instantaneous; if several
-pickers stand there, the lowest-numbered one picks; one picker may load several
-AGVs). An AGV at rest at a packing station with a complete order delivers it
-and takes the next order from the FIFO queue (AGVs in index order).
+loaded by a picker at rest at the same location (if several pickers stand
+there, the lowest-numbered one picks; one picker may load several AGVs); both
+then stay busy for ``pick_seconds`` (whole steps; 0 = instantaneous, as the
+thesis states). An AGV at rest at a packing station with a complete order
+delivers it (busy for ``delivery_seconds``) and takes the next order from the
+FIFO queue (AGVs in index order).
 
 Orders: ``num_orders`` per episode, each with ``1 + Poisson(mean_order_lines - 1)``
 order-lines (capped at ``max_order_lines``), items distinct within an order and
