@@ -23,9 +23,6 @@ EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 
 #: Subcommands of SPEC.md that are not built yet -> the issue that builds them.
 NOT_BUILT = {
-    "train": "one training run (issue #3, centralised-critic actor-critic on RLlib)",
-    "tune": "Ray Tune sweeps (issue #3; clusters and --resume: issue #4)",
-    "evaluate": "trained-policy evaluation beside the heuristics (issue #3)",
     "export": "actor-only policy export (issue #4)",
     "infer": "running an exported policy without Ray (issue #4)",
     "replay": "replaying a tuned trial's exact config and seed (issue #4)",
@@ -147,6 +144,46 @@ def cmd_baseline(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _load_training_experiment(args: argparse.Namespace):
+    import rllib_ext.training  # noqa: F401  (registers the training sections)
+    from rllib_ext.experiment import load_experiment
+
+    return load_experiment(args.config, args.set)
+
+
+def cmd_train(args: argparse.Namespace, sweep: bool = False) -> int:
+    experiment = _load_training_experiment(args)
+    from rllib_ext.run import print_summary, run
+
+    resume = getattr(args, "resume", None)
+    summary = run(experiment, sweep=sweep, address=getattr(args, "address", None), resume=resume,
+                  quiet=args.json)
+    print_summary(summary, args.json)
+    return EXIT_OK if not summary.get("failed_trials") else EXIT_FAILURE
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    return cmd_train(args, sweep=True)
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    _positive("--episodes", args.episodes)
+    import rllib_ext.training  # noqa: F401
+    from rllib_ext.evaluate import evaluate
+
+    progress = Progress("evaluate", enabled=not args.quiet)
+    result = evaluate(args.checkpoint, args.episodes, args.seed, explore=args.explore, progress=progress)
+    if args.json:
+        print(json.dumps(result))
+        return EXIT_OK
+    print(_metrics_table(f"{result['policy']} policy from {args.checkpoint}: {args.episodes} episodes (seed {args.seed})",
+                         result["metrics"], None))
+    for name, metrics in result["baselines"].items():
+        print()
+        print(_metrics_table(f"{name} heuristic, same episodes", metrics, None))
+    return EXIT_OK
+
+
 def cmd_not_built(args: argparse.Namespace) -> int:
     what = NOT_BUILT[args.command]
     print(f"coopmarl {args.command}: not implemented yet: {what}.", file=sys.stderr)
@@ -178,10 +215,31 @@ def build_parser() -> argparse.ArgumentParser:
     add_set(p)
     p.set_defaults(func=cmd_baseline)
 
+    p = sub.add_parser("train", help="one training run (one seed, no sweep), through Ray Tune")
+    p.add_argument("config", metavar="CONFIG.yaml")
+    p.add_argument("--address", default=None, help="Ray cluster to use (auto|HOST:PORT); default: start a local one")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    add_set(p)
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("tune", help="a Ray Tune sweep over the config's tune.grid")
+    p.add_argument("config", metavar="CONFIG.yaml")
+    p.add_argument("--address", default=None, help="Ray cluster to use (auto|HOST:PORT); default: start a local one")
+    p.add_argument("--resume", metavar="EXPERIMENT_DIR", default=None, help="continue an interrupted sweep")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    add_set(p)
+    p.set_defaults(func=cmd_tune)
+
+    p = sub.add_parser("evaluate", help="domain metrics of a trained policy next to the heuristics")
+    p.add_argument("checkpoint", metavar="CHECKPOINT")
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--explore", action="store_true", help="sample actions instead of taking the most likely")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.set_defaults(func=cmd_evaluate)
+
     helps = {
-        "train": "one training run (one seed, no sweep)",
-        "tune": "a Ray Tune sweep [--address auto|HOST:PORT] [--resume]",
-        "evaluate": "domain metrics of a trained policy next to the heuristics",
         "export": "write an actor-only artefact (no critic, no Ray needed to load)",
         "infer": "run an exported artefact in the simulator with local observations only",
         "replay": "re-run the best (or named) trial's exact config and seed",

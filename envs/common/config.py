@@ -7,8 +7,8 @@ that the dataclass's own ``__post_init__`` rejects raises :class:`ConfigError`
 naming the full dotted key (``env.config.crew_limit``) and the value.
 
 Supported field types: ``int``, ``float``, ``bool``, ``str``, ``Literal[...]``,
-``Optional[T]`` / ``T | None``, ``tuple[T, ...]``, ``tuple[A, B]`` and nested
-config dataclasses. Lists are converted to tuples so configs stay hashable.
+``Optional[T]`` / ``T | None``, ``tuple[T, ...]``, ``tuple[A, B]``,
+``dict[str, T]`` and nested config dataclasses. Lists are converted to tuples so configs stay hashable.
 """
 
 from __future__ import annotations
@@ -67,6 +67,14 @@ def _convert(value: Any, annotation: Any, key: str) -> Any:
         if len(value) != len(args):
             raise ConfigError(f"{key}: expected {len(args)} items, got {len(value)}")
         return tuple(_convert(v, a, f"{key}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
+    if origin is dict or annotation is dict:
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{key}: expected a mapping, got {_describe(value)}")
+        key_type, value_type = args if args else (str, Any)
+        return {
+            _convert(k, key_type, f"{key} (key {k!r})"): _convert(v, value_type, f"{key}.{k}")
+            for k, v in value.items()
+        }
     if dataclasses.is_dataclass(annotation):
         if isinstance(value, annotation):
             return value

@@ -1,0 +1,151 @@
+"""Algorithms: PPO and an A2C (thesis Algorithm 3) on RLlib's new API stack.
+
+Both share RLlib's PPO sampling and learner-connector pipeline (GAE with
+``lambda_``; with ``lambda_ = 0`` the advantage is exactly the one-step TD error
+``r + gamma V(O') - V(O)`` of thesis eq. 3.8; RLlib standardises advantages per
+batch). They differ in the loss:
+
+* :class:`CoopPPO`: RLlib's clipped-surrogate PPO loss (MAPPO-style updates
+  when the module has a centralised critic).
+* :class:`A2C`: ``-log pi(a|o) A + c_v (V - V_target)^2 - c_H H(pi)``, one
+  gradient step per batch (thesis eq. 3.9-3.10), no ratio or clipping.
+
+Both learners give the actor and the critic separate Adam optimizers with
+their own learning rates (thesis Table 3.5: actor 1e-4, critic 5e-4); RLlib
+clips each optimizer's gradients by global norm (``grad_clip``).
+
+Checkpoints written by these algorithms carry ``coopmarl_experiment.json``:
+the validated experiment config that produced them, so ``evaluate``,
+``export`` and ``replay`` need nothing else.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import torch
+from ray.rllib.algorithms.ppo import PPO, PPOConfig
+from ray.rllib.algorithms.ppo.torch.ppo_torch_learner import PPOTorchLearner
+from ray.rllib.core.columns import Columns
+from ray.rllib.core.learner.learner import ENTROPY_KEY, POLICY_LOSS_KEY, VF_LOSS_KEY
+from ray.rllib.evaluation.postprocessing import Postprocessing
+
+EXPERIMENT_FILE = "coopmarl_experiment.json"
+CRITIC_PREFIX = "critic"
+
+
+class SeparateLRMixin:
+    """Two optimizers per module: ``actor`` (everything but the critic) and ``critic``."""
+
+    def configure_optimizers_for_module(self, module_id, config=None) -> None:
+        module = self._module[module_id]
+        named = list(module.named_parameters())
+        critic = [p for n, p in named if n.split(".")[0] == CRITIC_PREFIX]
+        actor = [p for n, p in named if n.split(".")[0] != CRITIC_PREFIX]
+        extra = config.learner_config_dict
+        self.register_optimizer(module_id=module_id, optimizer_name="actor",
+                                optimizer=torch.optim.Adam(actor), params=actor,
+                                lr_or_lr_schedule=extra.get("actor_lr", config.lr))
+        if critic:
+            self.register_optimizer(module_id=module_id, optimizer_name="critic",
+                                    optimizer=torch.optim.Adam(critic), params=critic,
+                                    lr_or_lr_schedule=extra.get("critic_lr", config.lr))
+
+
+class CoopPPOTorchLearner(SeparateLRMixin, PPOTorchLearner):
+    """RLlib's PPO loss with separate actor / critic learning rates."""
+
+
+class A2CTorchLearner(SeparateLRMixin, PPOTorchLearner):
+    """Advantage actor-critic loss (thesis Algorithm 3) on the PPO pipeline."""
+
+    def compute_loss_for_module(self, *, module_id, config, batch, fwd_out):
+        module = self.module[module_id].unwrapped()
+        if Columns.LOSS_MASK in batch:
+            mask = batch[Columns.LOSS_MASK]
+            num_valid = torch.sum(mask)
+
+            def mean(x):
+                return torch.sum(x[mask]) / num_valid
+        else:
+            mean = torch.mean
+        dist = module.get_train_action_dist_cls().from_logits(fwd_out[Columns.ACTION_DIST_INPUTS])
+        logp = dist.logp(batch[Columns.ACTIONS])
+        advantages = batch[Postprocessing.ADVANTAGES]
+        entropy = dist.entropy()
+        values = module.compute_values(batch, embeddings=fwd_out.get(Columns.EMBEDDINGS))
+        vf_loss = torch.pow(values - batch[Postprocessing.VALUE_TARGETS], 2.0)
+        entropy_coeff = self.entropy_coeff_schedulers_per_module[module_id].get_current_value()
+        policy_loss = mean(-logp * advantages)
+        mean_vf = mean(vf_loss)
+        mean_entropy = mean(entropy)
+        total = policy_loss + config.vf_loss_coeff * mean_vf - entropy_coeff * mean_entropy
+        self.metrics.log_dict(
+            {POLICY_LOSS_KEY: policy_loss, VF_LOSS_KEY: mean_vf, ENTROPY_KEY: mean_entropy},
+            key=module_id, window=1,
+        )
+        return total
+
+
+def _write_experiment(checkpoint_dir: str | Path, experiment: dict[str, Any] | None) -> None:
+    if experiment:
+        Path(checkpoint_dir, EXPERIMENT_FILE).write_text(json.dumps(experiment, indent=2))
+
+
+class CoopPPOConfig(PPOConfig):
+    """PPOConfig that also carries the coopmarl experiment (written into checkpoints)."""
+
+    def __init__(self, algo_class=None):
+        super().__init__(algo_class=algo_class or CoopPPO)
+        self.coopmarl_experiment: dict[str, Any] = {}
+
+    def get_default_learner_class(self):
+        return CoopPPOTorchLearner
+
+
+class CoopPPO(PPO):
+    """PPO that accepts a coopmarl param space (see :mod:`rllib_ext.training`)."""
+
+    def __init__(self, config=None, env=None, **kwargs):
+        from rllib_ext.training import resolve_trial_config
+
+        super().__init__(config=resolve_trial_config(config), env=env, **kwargs)
+
+    @classmethod
+    def default_resource_request(cls, config):
+        from rllib_ext.training import resolve_trial_config
+
+        return super().default_resource_request(resolve_trial_config(config))
+
+    @classmethod
+    def get_default_config(cls) -> CoopPPOConfig:
+        return CoopPPOConfig()
+
+    def save_checkpoint(self, checkpoint_dir):
+        result = super().save_checkpoint(checkpoint_dir)
+        _write_experiment(checkpoint_dir, getattr(self.config, "coopmarl_experiment", None))
+        return result
+
+
+class A2CConfig(CoopPPOConfig):
+    """A2C: one full-batch gradient step per iteration, no ratio clipping."""
+
+    def __init__(self, algo_class=None):
+        super().__init__(algo_class=algo_class or A2C)
+        self.num_epochs = 1
+        self.lambda_ = 0.0
+        self.use_kl_loss = False
+
+    def get_default_learner_class(self):
+        return A2CTorchLearner
+
+
+class A2C(CoopPPO):
+    @classmethod
+    def get_default_config(cls) -> A2CConfig:
+        return A2CConfig()
+
+
+ALGORITHMS = {"ppo": (CoopPPO, CoopPPOConfig), "a2c": (A2C, A2CConfig)}

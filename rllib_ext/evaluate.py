@@ -1,0 +1,114 @@
+"""Evaluate a trained maintenance policy beside the heuristics on the same episode seeds.
+
+The actor is loaded from a checkpoint as a bare RLModule (no Algorithm, no
+EnvRunners) and driven with each agent's local observation only: the batch
+handed to it holds ``obs`` and never ``state``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from envs.common.config import ConfigError
+from envs.common.stats import episode_seeds, summarise
+from envs.maintenance import MaintenanceCore, run_baseline
+from envs.maintenance.evaluation import run_episode
+from rllib_ext import experiment as exp_mod
+from rllib_ext.algorithms import EXPERIMENT_FILE
+
+MODULE_SUBDIR = Path("learner_group", "learner", "rl_module", "shared")
+
+
+def load_checkpoint(checkpoint: str | Path):
+    """(actor RLModule, validated experiment) from a coopmarl checkpoint; ConfigError if not one."""
+    import torch  # noqa: F401  (RLModule restore needs torch loaded)
+    from ray.rllib.core.rl_module.rl_module import RLModule
+
+    path = Path(checkpoint)
+    if not path.is_dir():
+        raise ConfigError(f"{path}: checkpoint directory not found")
+    meta = path / EXPERIMENT_FILE
+    module_dir = path / MODULE_SUBDIR
+    if not meta.is_file() or not module_dir.is_dir():
+        raise ConfigError(f"{path}: not a coopmarl checkpoint (missing {EXPERIMENT_FILE} or {MODULE_SUBDIR})")
+    try:
+        raw = json.loads(meta.read_text())
+    except json.JSONDecodeError as err:
+        raise ConfigError(f"{meta}: corrupt experiment file ({err})") from None
+    experiment = exp_mod.validate(raw, meta)
+    try:
+        module = RLModule.from_checkpoint(str(module_dir))
+    except Exception as err:  # pickle/torch errors from a damaged checkpoint
+        raise ConfigError(f"{module_dir}: cannot load the policy module ({type(err).__name__}: {err})") from None
+    module.eval()
+    return module, experiment
+
+
+class ModulePolicy:
+    """Maintenance policy ``core -> actions`` from a shared-parameter actor RLModule."""
+
+    def __init__(self, module, explore: bool = False, seed: int = 0):
+        import torch
+
+        self.torch = torch
+        self.module = module
+        self.explore = explore
+        self.use_lstm = bool(getattr(module, "use_lstm", False))
+        self.generator = torch.Generator().manual_seed(seed)
+        self._state = None
+
+    def __call__(self, core: MaintenanceCore) -> np.ndarray:
+        torch = self.torch
+        from ray.rllib.core.columns import Columns
+
+        obs = torch.from_numpy(np.array(core.obs, dtype=np.float32))
+        n = obs.shape[0]
+        batch: dict[str, Any] = {}
+        if self.use_lstm:
+            if core.t == 0 or self._state is None:
+                init = self.module.get_initial_state()
+                self._state = {k: torch.from_numpy(v).unsqueeze(0).repeat(n, 1, 1) for k, v in init.items()}
+            batch[Columns.OBS] = {"obs": obs.unsqueeze(1)}
+            batch[Columns.STATE_IN] = self._state
+        else:
+            batch[Columns.OBS] = {"obs": obs}
+        with torch.no_grad():
+            out = self.module.forward_inference(batch)
+        logits = out[Columns.ACTION_DIST_INPUTS].reshape(n, -1)
+        if self.use_lstm:
+            self._state = out[Columns.STATE_OUT]
+        if self.explore:
+            actions = torch.multinomial(torch.softmax(logits, -1), 1, generator=self.generator).squeeze(-1)
+        else:
+            actions = logits.argmax(-1)
+        return actions.numpy().astype(np.int64)
+
+
+def evaluate(checkpoint: str | Path, episodes: int, seed: int, explore: bool = False,
+             heuristics: tuple[str, ...] = ("corrective", "preventive"), progress=None) -> dict[str, Any]:
+    """Metrics of the checkpoint's policy and of the heuristics over the same ``episodes`` seeds."""
+    module, experiment = load_checkpoint(checkpoint)
+    if experiment.env.name != "maintenance":
+        raise ConfigError(f"{checkpoint}: evaluation is implemented for maintenance checkpoints only")
+    config = experiment.env.config
+    seeds = episode_seeds(seed, episodes)
+    policy = ModulePolicy(module, explore=explore, seed=seed)
+    core = MaintenanceCore(config)
+    per_episode = []
+    for i, s in enumerate(seeds):
+        per_episode.append(run_episode(core, policy, s).metrics())
+        if progress:
+            progress(i + 1, len(seeds))
+    result = {
+        "policy": "learned" + ("-sampled" if explore else "-greedy"),
+        "episodes": episodes,
+        "seed": seed,
+        "checkpoint": str(checkpoint),
+        "metrics": summarise(per_episode),
+        "baselines": {name: summarise(run_baseline(config, name, seeds)) for name in heuristics},
+    }
+    return result

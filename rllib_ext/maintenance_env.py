@@ -1,0 +1,119 @@
+"""The maintenance simulator as an RLlib ``MultiAgentEnv`` with centralised-critic inputs.
+
+Each agent ``asset_i`` observes a Dict:
+
+``obs``
+    its own asset's local observation ``[F]`` (all an actor may read);
+``state``
+    every asset's observation ``[N, F]``, read only by centralised critics on
+    the Learner (MAAC, convMAAC). IAC's critic reads ``obs``.
+
+The network graph (``edge_index``) is static and is handed to the RLModule
+through its model config (:func:`module_model_config`), not through the
+observation. Rewards are the shared global reward; episodes are truncated
+after ``episode_length`` steps. The env steps the numpy core directly (no
+PettingZoo dict round trip), so sampling pays for RLlib, not for the wrapper.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from ray.rllib.env.multi_agent_env import MultiAgentEnv
+
+from envs.common.config import from_mapping
+from envs.maintenance.core import NUM_ACTIONS, MaintenanceConfig, MaintenanceCore
+
+ENV_NAME = "coopmarl_maintenance"
+
+
+class MaintenanceMultiAgentEnv(MultiAgentEnv):
+    """RLlib multi-agent view of :class:`MaintenanceCore` (one agent per asset)."""
+
+    def __init__(self, config: dict[str, Any] | MaintenanceConfig | None = None):
+        super().__init__()
+        if isinstance(config, MaintenanceConfig):
+            self.env_config = config
+        else:
+            # RLlib passes an EnvContext (a dict subclass with worker info).
+            self.env_config = from_mapping(MaintenanceConfig, dict(config or {}))
+        self.core = MaintenanceCore(self.env_config)
+        n, f = self.env_config.num_assets, self.core.obs_dim
+        self.possible_agents = [f"asset_{i}" for i in range(n)]
+        self.agents = list(self.possible_agents)
+        space = gym.spaces.Dict({
+            "obs": gym.spaces.Box(-np.inf, np.inf, (f,), np.float32),
+            "state": gym.spaces.Box(-np.inf, np.inf, (n, f), np.float32),
+        })
+        self.observation_spaces = {a: space for a in self.possible_agents}
+        self.action_spaces = {a: gym.spaces.Discrete(NUM_ACTIONS) for a in self.possible_agents}
+        self._actions = np.zeros(n, dtype=np.int64)
+        self._seed_rng = np.random.default_rng()
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self._seed_rng = np.random.default_rng(seed)
+        # Successive resets without a seed draw fresh episode seeds from a seeded stream.
+        self.core.reset(int(self._seed_rng.integers(2**31)))
+        self.agents = list(self.possible_agents)
+        self._availability = 0.0
+        self._requests = 0
+        self._served = 0
+        return self._observations(), {}
+
+    def step(self, action_dict: dict[str, Any]):
+        buf = self._actions
+        for agent, action in action_dict.items():
+            buf[int(agent[6:])] = int(action)
+        core = self.core
+        reward = core.step(buf)
+        self._availability += core.last_availability
+        self._requests += int(np.count_nonzero(core.requested))
+        self._served += int(np.count_nonzero(core.served))
+        obs = self._observations()
+        done = core.done
+        rewards = {a: reward for a in self.possible_agents}
+        terminateds = {"__all__": False}
+        truncateds = {a: done for a in self.possible_agents}
+        truncateds["__all__"] = done
+        infos = {}
+        if done:
+            # Episode metrics ride on the last step's info of the first agent;
+            # rllib_ext.callbacks.MaintenanceMetrics reports them.
+            steps = core.t
+            infos = {self.possible_agents[0]: {
+                "availability": self._availability / steps,
+                "maintenance_frequency": self._requests / steps,
+                "completed_operations": self._served / steps,
+            }}
+            self.agents = []
+        return obs, rewards, terminateds, truncateds, infos
+
+    def _observations(self) -> dict[str, dict[str, np.ndarray]]:
+        obs = self.core.obs
+        state = obs.copy()
+        return {a: {"obs": state[i], "state": state} for i, a in enumerate(self.possible_agents)}
+
+
+def env_creator(config: dict[str, Any]) -> MaintenanceMultiAgentEnv:
+    return MaintenanceMultiAgentEnv(config)
+
+
+def register() -> str:
+    """Register the env with Ray Tune's registry under :data:`ENV_NAME`; returns the name."""
+    from ray.tune.registry import register_env
+
+    register_env(ENV_NAME, env_creator)
+    return ENV_NAME
+
+
+def module_model_config(env_config: MaintenanceConfig) -> dict[str, Any]:
+    """Static facts about the network that the RLModule needs (graph, sizes)."""
+    core = MaintenanceCore(env_config)
+    return {
+        "num_assets": env_config.num_assets,
+        "obs_dim": core.obs_dim,
+        "edge_index": core.edge_index.tolist(),
+    }

@@ -1,0 +1,154 @@
+"""``coopmarl train`` and ``coopmarl tune``: Ray Tune runs of an experiment file.
+
+``train`` is a one-trial Tune run (so it gets the same TensorBoard logs,
+checkpoints and results table as a sweep); ``tune`` expands ``tune.grid``.
+Every grid point is validated before Ray starts, and a trial that the cluster
+cannot schedule is an error before any trial is queued (no PENDING forever).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from envs.common.config import ConfigError
+from rllib_ext import experiment as exp_mod
+from rllib_ext import training as tr
+
+
+def grid_points(experiment: exp_mod.Experiment) -> list[dict[str, Any]]:
+    """Every combination of ``tune.grid``, each validated as a full experiment."""
+    tune_section: tr.TuneSection = experiment.sections.get("tune") or tr.TuneSection()
+    keys = list(tune_section.grid)
+    points = [dict(zip(keys, values)) for values in itertools.product(*(tune_section.grid[k] for k in keys))]
+    for point in points:
+        overrides = [f"{k}={json.dumps(v)}" for k, v in point.items()]
+        try:
+            exp_mod.validate(exp_mod.apply_overrides(experiment.raw, overrides))
+        except ConfigError as err:
+            raise ConfigError(f"tune.grid point {point}: {err}") from None
+    return points
+
+
+def start_ray(address: str | None) -> float:
+    """Connect to ``address`` (or start a local Ray sized to the machine); returns cluster CPUs."""
+    import ray
+
+    if ray.is_initialized():
+        return float(ray.cluster_resources().get("CPU", 0))
+    if address:
+        os.environ.setdefault("RAY_AUTH_MODE", "token")  # Ray 2.60 heads use token auth
+        try:
+            ray.init(address=address, log_to_driver=False)
+        except Exception as err:  # ConnectionError, auth errors, timeouts
+            raise ConfigError(f"--address {address!r}: cannot connect to a Ray cluster there ({err})") from None
+    else:
+        ray.init(num_cpus=tr.local_cpus(), include_dashboard=False, log_to_driver=False)
+    return float(ray.cluster_resources().get("CPU", 0))
+
+
+def run(experiment: exp_mod.Experiment, *, sweep: bool, address: str | None = None,
+        resume: str | None = None, quiet: bool = False) -> dict[str, Any]:
+    """Run the experiment (one trial, or the grid when ``sweep``); returns the JSON summary."""
+    from ray import tune
+
+    from rllib_ext.algorithms import ALGORITHMS
+
+    algo, _, training = tr.sections(experiment)
+    tune_section: tr.TuneSection = experiment.sections.get("tune") or tr.TuneSection()
+    points = grid_points(experiment) if sweep else [{}]
+    tr.build_algorithm_config(experiment)  # fails fast on anything RLlib would reject later
+
+    cpus = start_ray(address)
+    tr.check_resources(training, cpus)
+    per_trial = training.cpus_per_trial
+    max_concurrent = tune_section.max_concurrent_trials or max(1, int(cpus // per_trial))
+    if max_concurrent * per_trial > cpus:
+        raise ConfigError(f"tune.max_concurrent_trials: {max_concurrent} trials x {per_trial} CPUs exceed the "
+                          f"cluster's {cpus:g} CPUs")
+
+    algo_class = ALGORITHMS[algo.name][0]  # the Algorithm class (Tune gets the class, not a string)
+    name = training.name or f"{Path(str(experiment.path or 'experiment')).stem}-{time.strftime('%Y%m%d-%H%M%S')}"
+    storage = Path(training.output_dir).resolve()
+    grid = {}
+    if sweep and points[0]:
+        grid = {k: tune.grid_search(list(tune_section.grid[k])) for k in tune_section.grid}
+    param_space = {"coopmarl_experiment": experiment.raw, "grid": grid}
+    metric, mode = (tune_section.metric, tune_section.mode) if sweep else (training.checkpoint_metric, "max")
+
+    run_config = tune.RunConfig(
+        name=name,
+        storage_path=str(storage),
+        stop={"training_iteration": training.iterations},
+        checkpoint_config=tune.CheckpointConfig(
+            num_to_keep=training.keep_checkpoints,
+            checkpoint_score_attribute=training.checkpoint_metric,
+            checkpoint_score_order="max",
+            checkpoint_frequency=training.checkpoint_every,
+            checkpoint_at_end=True,
+        ),
+        verbose=0 if quiet else 1,
+    )
+    if resume:
+        path = Path(resume)
+        if not tune.Tuner.can_restore(str(path)):
+            raise ConfigError(f"--resume {resume!r}: no restorable Tune experiment there")
+        tuner = tune.Tuner.restore(str(path), trainable=algo_class, resume_unfinished=True,
+                                   param_space=param_space)
+        exp_dir = path
+    else:
+        tuner = tune.Tuner(
+            algo_class,
+            param_space=param_space,
+            tune_config=tune.TuneConfig(max_concurrent_trials=max_concurrent),
+            run_config=run_config,
+        )
+        exp_dir = storage / name
+        exp_dir.mkdir(parents=True, exist_ok=True)
+        (exp_dir / "coopmarl_experiment.yaml").write_text(yaml.safe_dump(experiment.raw, sort_keys=False))
+    results = tuner.fit()
+    errors = [r.error for r in results if r.error is not None]
+    best = results.get_best_result(metric=metric, mode=mode, filter_nan_and_inf=True)
+    summary = {
+        "experiment_dir": str(exp_dir),
+        "best_checkpoint": best.checkpoint.path if best.checkpoint else None,
+        "metrics": _summary_metrics(best.metrics or {}),
+        "trials": len(results),
+        "failed_trials": len(errors),
+    }
+    summary["best_trial_dir"] = best.path
+    params = Path(best.path, "params.json")
+    if sweep and params.is_file():
+        summary["best_grid"] = json.loads(params.read_text()).get("grid", {})
+    if errors and len(errors) == len(results):
+        raise RuntimeError(f"every trial failed; first error: {errors[0]}")
+    return summary
+
+
+def _summary_metrics(metrics: dict[str, Any]) -> dict[str, Any]:
+    runners = metrics.get("env_runners", {}) or {}
+    out = {"training_iteration": metrics.get("training_iteration")}
+    for name in ("availability", "maintenance_frequency", "completed_operations", "episode_return_mean",
+                 "num_env_steps_sampled_lifetime"):
+        if name in runners:
+            out[name] = runners[name]
+    return out
+
+
+def print_summary(summary: dict[str, Any], as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(summary))
+        return
+    print(f"experiment directory: {summary['experiment_dir']}")
+    print(f"best checkpoint:      {summary['best_checkpoint']}")
+    for key, value in summary["metrics"].items():
+        print(f"  {key:<32}{value}")
+    if summary.get("failed_trials"):
+        print(f"{summary['failed_trials']} of {summary['trials']} trials failed", file=sys.stderr)
