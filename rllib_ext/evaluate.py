@@ -23,29 +23,52 @@ from rllib_ext.algorithms import EXPERIMENT_FILE
 MODULE_SUBDIR = Path("learner_group", "learner", "rl_module", "shared")
 
 
-def load_checkpoint(checkpoint: str | Path):
-    """(actor RLModule, validated experiment) from a coopmarl checkpoint; ConfigError if not one."""
-    import torch  # noqa: F401  (RLModule restore needs torch loaded)
-    from ray.rllib.core.rl_module.rl_module import RLModule
+#: ``env.name`` -> evaluator(checkpoint_dir, experiment, episodes, seed, explore, progress) -> result dict
+#: (the ``--json`` object of ``coopmarl evaluate``). Other domains register theirs.
+EVALUATORS: dict[str, Any] = {}
+
+
+def register_evaluator(env_name: str, fn) -> None:
+    EVALUATORS[env_name] = fn
+
+
+def load_experiment(checkpoint: str | Path) -> exp_mod.Experiment:
+    """The validated experiment stored in a coopmarl checkpoint; ConfigError if it is not one."""
+    import rllib_ext.training  # noqa: F401  (registers the training sections)
 
     path = Path(checkpoint)
     if not path.is_dir():
         raise ConfigError(f"{path}: checkpoint directory not found")
     meta = path / EXPERIMENT_FILE
-    module_dir = path / MODULE_SUBDIR
-    if not meta.is_file() or not module_dir.is_dir():
-        raise ConfigError(f"{path}: not a coopmarl checkpoint (missing {EXPERIMENT_FILE} or {MODULE_SUBDIR})")
+    if not meta.is_file():
+        raise ConfigError(f"{path}: not a coopmarl checkpoint (missing {EXPERIMENT_FILE})")
     try:
         raw = json.loads(meta.read_text())
     except json.JSONDecodeError as err:
         raise ConfigError(f"{meta}: corrupt experiment file ({err})") from None
-    experiment = exp_mod.validate(raw, meta)
+    return exp_mod.validate(raw, meta)
+
+
+def load_module(checkpoint: str | Path, module_id: str = "shared"):
+    """A bare RLModule (eval mode) from ``CHECKPOINT/learner_group/learner/rl_module/<module_id>``."""
+    import torch  # noqa: F401  (RLModule restore needs torch loaded)
+    from ray.rllib.core.rl_module.rl_module import RLModule
+
+    module_dir = Path(checkpoint, *MODULE_SUBDIR.parts[:-1], module_id)
+    if not module_dir.is_dir():
+        raise ConfigError(f"{checkpoint}: no policy module {module_id!r} (missing {module_dir})")
     try:
         module = RLModule.from_checkpoint(str(module_dir))
     except Exception as err:  # pickle/torch errors from a damaged checkpoint
         raise ConfigError(f"{module_dir}: cannot load the policy module ({type(err).__name__}: {err})") from None
     module.eval()
-    return module, experiment
+    return module
+
+
+def load_checkpoint(checkpoint: str | Path):
+    """(shared actor RLModule, validated experiment) from a maintenance checkpoint."""
+    experiment = load_experiment(checkpoint)
+    return load_module(checkpoint), experiment
 
 
 class ModulePolicy:
@@ -88,12 +111,21 @@ class ModulePolicy:
         return actions.numpy().astype(np.int64)
 
 
-def evaluate(checkpoint: str | Path, episodes: int, seed: int, explore: bool = False,
-             heuristics: tuple[str, ...] = ("corrective", "preventive"), progress=None) -> dict[str, Any]:
+def evaluate(checkpoint: str | Path, episodes: int, seed: int, explore: bool = False, progress=None) -> dict[str, Any]:
+    """Dispatch to the evaluator registered for the checkpoint's env."""
+    experiment = load_experiment(checkpoint)
+    if "maintenance" not in EVALUATORS:
+        register_evaluator("maintenance", evaluate_maintenance)
+    fn = EVALUATORS.get(experiment.env.name)
+    if fn is None:
+        raise ConfigError(f"{checkpoint}: no evaluator for env {experiment.env.name!r} yet")
+    return fn(checkpoint, experiment, episodes, seed, explore, progress)
+
+
+def evaluate_maintenance(checkpoint, experiment, episodes: int, seed: int, explore: bool = False,
+                         progress=None, heuristics: tuple[str, ...] = ("corrective", "preventive")) -> dict[str, Any]:
     """Metrics of the checkpoint's policy and of the heuristics over the same ``episodes`` seeds."""
-    module, experiment = load_checkpoint(checkpoint)
-    if experiment.env.name != "maintenance":
-        raise ConfigError(f"{checkpoint}: evaluation is implemented for maintenance checkpoints only")
+    module = load_module(checkpoint)
     config = experiment.env.config
     seeds = episode_seeds(seed, episodes)
     policy = ModulePolicy(module, explore=explore, seed=seed)

@@ -1,0 +1,130 @@
+"""The maintenance RLModule: shapes, critic variants, inference-only build, GCN critic maths."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from ray.rllib.core.columns import Columns
+
+from envs.maintenance import MaintenanceConfig
+from rllib_ext.maintenance_env import MaintenanceMultiAgentEnv, module_model_config
+from rllib_ext.modules.maintenance import GraphCritic, MaintenanceActorCritic
+
+
+def make_module(critic="convmaac", inference_only=False, topology="star", **extra):
+    env = MaintenanceMultiAgentEnv({"topology": topology})
+    space = env.observation_spaces["asset_0"]
+    cfg = module_model_config(MaintenanceConfig(topology=topology)) | {"critic": critic} | extra
+    return MaintenanceActorCritic(observation_space=space, action_space=gym.spaces.Discrete(7),
+                                  inference_only=inference_only, model_config=cfg), env
+
+
+@pytest.mark.parametrize("critic", ["maac", "convmaac", "iac"])
+@pytest.mark.parametrize("lead", [(), (2,), (3, 2)])
+def test_forward_and_value_shapes(critic, lead):
+    module, env = make_module(critic)
+    obs = torch.randn(*lead, 18) if lead else torch.randn(18)
+    state = torch.randn(*lead, 9, 18) if lead else torch.randn(9, 18)
+    if not lead:  # RLlib always batches; () means a single sample
+        obs, state = obs[None], state[None]
+    batch = {Columns.OBS: {"obs": obs, "state": state}}
+    out = module.forward_inference(batch)
+    assert out[Columns.ACTION_DIST_INPUTS].shape == (*obs.shape[:-1], 7)
+    values = module.compute_values(batch)
+    assert values.shape == obs.shape[:-1]
+
+
+def test_inference_only_module_has_no_critic_and_loads_learner_weights():
+    full, _ = make_module("convmaac")
+    actor_only, _ = make_module("convmaac", inference_only=True)
+    assert not hasattr(actor_only, "critic")
+    n_full = sum(p.numel() for p in full.parameters())
+    n_actor = sum(p.numel() for p in actor_only.parameters())
+    assert n_actor < n_full
+    state = full.get_state(inference_only=True)
+    assert not any(k.startswith("critic") for k in state)
+    actor_only.set_state(state)
+    obs = torch.randn(4, 18)
+    a = full.forward_inference({Columns.OBS: {"obs": obs}})[Columns.ACTION_DIST_INPUTS]
+    b = actor_only.forward_inference({Columns.OBS: {"obs": obs}})[Columns.ACTION_DIST_INPUTS]
+    assert torch.allclose(a, b)
+
+
+def test_actor_reads_only_the_local_observation():
+    module, _ = make_module("convmaac")
+    obs = torch.randn(5, 18)
+    a = module.forward_inference({Columns.OBS: {"obs": obs, "state": torch.randn(5, 9, 18)}})
+    b = module.forward_inference({Columns.OBS: {"obs": obs, "state": torch.randn(5, 9, 18)}})
+    assert torch.equal(a[Columns.ACTION_DIST_INPUTS], b[Columns.ACTION_DIST_INPUTS])
+
+
+def test_permuting_the_batch_permutes_the_outputs():
+    module, _ = make_module("convmaac")
+    obs, state = torch.randn(6, 18), torch.randn(6, 9, 18)
+    perm = torch.randperm(6)
+    batch = {Columns.OBS: {"obs": obs, "state": state}}
+    pbatch = {Columns.OBS: {"obs": obs[perm], "state": state[perm]}}
+    assert torch.allclose(module.compute_values(batch)[perm], module.compute_values(pbatch), atol=1e-6)
+    assert torch.allclose(module.forward_inference(batch)[Columns.ACTION_DIST_INPUTS][perm],
+                          module.forward_inference(pbatch)[Columns.ACTION_DIST_INPUTS], atol=1e-6)
+
+
+def test_gcn_critic_matches_dense_normalised_adjacency():
+    """GCNConv on the batched sparse graph equals D^-1/2 (A + I) D^-1/2 H W (thesis eq. 3.7), per sample."""
+    torch.manual_seed(0)
+    edge_index = torch.as_tensor(module_model_config(MaintenanceConfig(topology="star"))["edge_index"])
+    critic = GraphCritic(obs_dim=18, num_nodes=9, edge_index=edge_index, hidden=16, gcn_hidden=8)
+    state = torch.randn(3, 9, 18)
+    adj = torch.zeros(9, 9)
+    adj[edge_index[0], edge_index[1]] = 1.0
+    a_hat = adj + torch.eye(9)
+    d = a_hat.sum(1).rsqrt()
+    norm = d[:, None] * a_hat * d[None, :]
+
+    def dense(x):
+        h = critic.encoder(x)
+        h = torch.relu(norm @ (h @ critic.gcn1.lin.weight.T) + critic.gcn1.bias)
+        h = torch.relu(norm @ (h @ critic.gcn2.lin.weight.T) + critic.gcn2.bias)
+        return critic.head(h.mean(0)).squeeze(-1)
+
+    expected = torch.stack([dense(state[i]) for i in range(3)])
+    assert torch.allclose(critic(state), expected, atol=1e-5)
+    # a wrong normalisation (plain adjacency sum) gives a different value
+    h = critic.encoder(state[0])
+    wrong = torch.relu(a_hat @ (h @ critic.gcn1.lin.weight.T) + critic.gcn1.bias)
+    right = torch.relu(norm @ (h @ critic.gcn1.lin.weight.T) + critic.gcn1.bias)
+    assert not torch.allclose(wrong, right)
+
+
+def test_lstm_actor_carries_state():
+    module, _ = make_module("maac", use_lstm=True, lstm_cell_size=16)
+    init = module.get_initial_state()
+    assert init["h"].shape == (2, 16)
+    state_in = {k: torch.from_numpy(v)[None].repeat(4, 1, 1) for k, v in init.items()}
+    obs = torch.randn(4, 3, 18)
+    out = module.forward_inference({Columns.OBS: {"obs": obs}, Columns.STATE_IN: state_in})
+    assert out[Columns.ACTION_DIST_INPUTS].shape == (4, 3, 7)
+    assert out[Columns.STATE_OUT]["h"].shape == (4, 2, 16)
+    assert not torch.allclose(out[Columns.STATE_OUT]["h"], state_in["h"])
+
+
+def test_unknown_critic_is_rejected():
+    with pytest.raises(ValueError, match="model.critic"):
+        make_module("qmix")
+
+
+def test_rllib_env_gives_local_and_global_views():
+    env = MaintenanceMultiAgentEnv({"topology": "star"})
+    obs, _ = env.reset(seed=3)
+    assert set(obs) == {f"asset_{i}" for i in range(9)}
+    assert np.array_equal(obs["asset_2"]["obs"], obs["asset_2"]["state"][2])
+    assert env.observation_spaces["asset_0"].contains(obs["asset_0"])
+    steps = 0
+    while True:
+        obs, rew, term, trunc, info = env.step({a: 0 for a in env.possible_agents})
+        steps += 1
+        if trunc["__all__"]:
+            break
+    assert steps == 100
+    assert 0.0 <= info["asset_0"]["availability"] <= 1.0
+    assert info["asset_0"]["maintenance_frequency"] == 0.0
