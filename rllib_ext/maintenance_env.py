@@ -29,16 +29,28 @@ from envs.maintenance.core import NUM_ACTIONS, MaintenanceConfig, MaintenanceCor
 ENV_NAME = "coopmarl_maintenance"
 
 
+#: Keys of the RLlib ``env_config`` that configure this wrapper rather than the
+#: simulator (everything else must be a MaintenanceConfig field).
+WRAPPER_KEYS = ("reward_scale",)
+
+
 class MaintenanceMultiAgentEnv(MultiAgentEnv):
-    """RLlib multi-agent view of :class:`MaintenanceCore` (one agent per asset)."""
+    """RLlib multi-agent view of :class:`MaintenanceCore` (one agent per asset).
+
+    ``reward_scale`` (wrapper option) multiplies the reward handed to RLlib,
+    for learning only (domain metrics are unaffected); default 1.
+    """
 
     def __init__(self, config: dict[str, Any] | MaintenanceConfig | None = None):
         super().__init__()
+        self.reward_scale = 1.0
         if isinstance(config, MaintenanceConfig):
             self.env_config = config
         else:
             # RLlib passes an EnvContext (a dict subclass with worker info).
-            self.env_config = from_mapping(MaintenanceConfig, dict(config or {}))
+            fields = dict(config or {})
+            self.reward_scale = float(fields.pop("reward_scale", 1.0))
+            self.env_config = from_mapping(MaintenanceConfig, fields)
         self.core = MaintenanceCore(self.env_config)
         n, f = self.env_config.num_assets, self.core.obs_dim
         self.possible_agents = [f"asset_{i}" for i in range(n)]
@@ -68,7 +80,7 @@ class MaintenanceMultiAgentEnv(MultiAgentEnv):
         for agent, action in action_dict.items():
             buf[int(agent[6:])] = int(action)
         core = self.core
-        reward = core.step(buf)
+        reward = core.step(buf) * self.reward_scale
         self._availability += core.last_availability
         self._requests += int(np.count_nonzero(core.requested))
         self._served += int(np.count_nonzero(core.served))

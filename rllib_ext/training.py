@@ -57,7 +57,11 @@ class AlgorithmSection:
     clip_param: float = 0.2
     """PPO ratio clip (``ppo`` only)."""
     vf_clip_param: float = 1e6
-    """Clip of the squared value error (large: effectively off; returns here are O(100))."""
+    """Clip of the squared value error (large: effectively off)."""
+    reward_scale: Optional[float] = None
+    """Multiply rewards seen by the learner (not the reported metrics). Default
+    ``1 / num_assets``: the per-asset mean of the shared reward, so value targets
+    stay O(10) whatever the network size."""
 
     def __post_init__(self) -> None:
         require(0 < self.gamma <= 1, "gamma", self.gamma, "must be in (0, 1]")
@@ -66,6 +70,8 @@ class AlgorithmSection:
         for name in ("actor_lr", "critic_lr", "grad_clip", "clip_param", "vf_clip_param"):
             require(getattr(self, name) > 0, name, getattr(self, name), "must be > 0")
         require(self.entropy_coeff >= 0, "entropy_coeff", self.entropy_coeff, "must be >= 0")
+        if self.reward_scale is not None:
+            require(self.reward_scale > 0, "reward_scale", self.reward_scale, "must be > 0")
         require(self.train_batch_size >= 1, "train_batch_size", self.train_batch_size, "must be >= 1")
         require(self.num_epochs >= 1, "num_epochs", self.num_epochs, "must be >= 1")
         if self.name == "a2c":
@@ -87,6 +93,9 @@ class ModelSection:
 
     critic: Literal["maac", "convmaac", "iac"] = "convmaac"
     """Centralised FCN critic (``maac``), GCN critic (``convmaac``) or local critic (``iac``)."""
+    actor: Literal["local", "comm"] = "local"
+    """``local``: the actor reads its own observation. ``comm``: commMAAC, the actor also
+    attends over its graph neighbours' encodings (thesis eq. 3.12-3.13)."""
     actor_hidden: tuple[int, ...] = (64, 64)
     """Widths of the actor's FCN layers (thesis: 2 layers)."""
     critic_hidden: tuple[int, ...] = (128, 128)
@@ -96,8 +105,16 @@ class ModelSection:
     use_lstm: bool = False
     """Put a 2-layer LSTM after the actor's FCN (thesis: yes; off by default because on
     this machine the FCN actor trains as well and twice as fast, see docs/results)."""
+    critic_lstm: bool = False
+    """Put a 2-layer LSTM after the critic's features too (requires ``use_lstm``)."""
     lstm_cell_size: int = 64
     """LSTM width."""
+    attention_heads: int = 4
+    """commMAAC: attention heads (M in eq. 3.13)."""
+    attention_dim: int = 16
+    """commMAAC: width of each head's query/key/value."""
+    attention_temperature: float = 1.0
+    """commMAAC: tau in eq. 3.12."""
     max_seq_len: int = 20
     """Length of the sequences the LSTM is trained on."""
 
@@ -108,6 +125,10 @@ class ModelSection:
         require(self.gcn_hidden >= 1, "gcn_hidden", self.gcn_hidden, "must be >= 1")
         require(self.lstm_cell_size >= 1, "lstm_cell_size", self.lstm_cell_size, "must be >= 1")
         require(self.max_seq_len >= 1, "max_seq_len", self.max_seq_len, "must be >= 1")
+        require(not self.critic_lstm or self.use_lstm, "critic_lstm", self.critic_lstm, "requires use_lstm: true")
+        require(self.attention_heads >= 1, "attention_heads", self.attention_heads, "must be >= 1")
+        require(self.attention_dim >= 1, "attention_dim", self.attention_dim, "must be >= 1")
+        require(self.attention_temperature > 0, "attention_temperature", self.attention_temperature, "must be > 0")
 
 
 @dataclass(frozen=True)
@@ -248,6 +269,11 @@ def build_maintenance_config(experiment: exp_mod.Experiment):
     env_config = experiment.env.config
     model_config = module_model_config(env_config) | {
         "critic": model.critic,
+        "actor": model.actor,
+        "critic_lstm": model.critic_lstm,
+        "attention_heads": model.attention_heads,
+        "attention_dim": model.attention_dim,
+        "attention_temperature": model.attention_temperature,
         "actor_hidden": list(model.actor_hidden),
         "critic_hidden": list(model.critic_hidden),
         "gcn_hidden": model.gcn_hidden,
@@ -259,7 +285,8 @@ def build_maintenance_config(experiment: exp_mod.Experiment):
 
     config = (
         config_class()
-        .environment(env_name, env_config=to_mapping(env_config))
+        .environment(env_name, env_config=to_mapping(env_config) | {
+            "reward_scale": algo.reward_scale if algo.reward_scale is not None else 1.0 / env_config.num_assets})
         .framework("torch")
         .env_runners(
             num_env_runners=training.num_env_runners,

@@ -1,28 +1,39 @@
-"""Shared-parameter actor with a centralised critic for network maintenance (thesis 3.3.4-3.3.5).
+"""Shared-parameter actor with a centralised critic for network maintenance (thesis 3.3.4-3.3.8).
 
 One module serves every asset (parameter sharing; the one-hot asset id in the
 observation lets the shared actor specialise).
 
-Actor (all variants): 2-layer FCN on the agent's own observation, then
-optionally a 2-layer LSTM (``use_lstm``), then the policy head.
+Actor:
 
-Critics (built only on the Learner, ``inference_only=False``):
+``local`` (MAAC, convMAAC, IAC)
+    2-layer FCN on the agent's own observation -> optional 2-layer LSTM
+    (``use_lstm``) -> policy head.
+``comm`` (commMAAC, thesis 3.3.8.1)
+    every agent's observation is encoded by the same FCN; agent ``i``
+    aggregates its neighbours' encodings (network graph plus itself) with
+    multi-head dot-product attention, eq. 3.12-3.13 (DGN-style), and its
+    policy head reads ``[h_i, h'_i]``. At execution an agent therefore needs
+    its neighbours' observations (the messages), not the whole network.
+
+Critics (built only on the Learner, ``inference_only=False``; everything under
+the ``critic`` attribute, which the EnvRunners' and exported copies lack):
 
 ``maac``
     2-layer FCN over the concatenation of all agents' observations.
 ``convmaac``
     per-agent 2-layer FCN encoder -> 2 GCN layers over the network graph
     (``torch_geometric.nn.GCNConv``: symmetric normalisation with self loops,
-    thesis eq. 3.7) -> node-wise mean -> 2-layer FCN -> state value.
+    thesis eq. 3.7) -> node-wise mean -> 2-layer FCN.
 ``iac``
     2-layer FCN on the agent's own observation only.
 
-Shapes: observations arrive as a Dict ``{"obs": [..., F], "state": [..., N, F]}``
-where ``...`` is ``[B]`` or ``[B, T]`` (with the LSTM). Values come back as
-``[...]``.
+With ``critic_lstm`` (requires ``use_lstm``) a 2-layer LSTM follows the
+critic's features, as in the thesis. RLlib computes values on the Learner over
+the training sequences (``max_seq_len``), so the critic LSTM starts each
+sequence from a zero state (the EnvRunners have no critic to carry its state).
 
-Not yet as in the thesis: the critics have no LSTM (the thesis's MAAC and
-convMAAC critics end in a 2-layer LSTM); see issue #3's notes.
+Shapes: observations arrive as a Dict ``{"obs": [..., F], "state": [..., N, F]}``
+where ``...`` is ``[B]`` or ``[B, T]`` (with the LSTM). Values come back as ``[...]``.
 """
 
 from __future__ import annotations
@@ -37,22 +48,23 @@ from ray.rllib.core.rl_module.torch import TorchRLModule
 from torch import nn
 
 CRITICS = ("maac", "convmaac", "iac")
+ACTORS = ("local", "comm")
+N_DYNAMIC_FEATURES = 9  # envs.maintenance.core.OBS_FIELDS; the one-hot id follows
 
 
-def mlp(sizes: list[int], activate_last: bool = True) -> nn.Sequential:
+def mlp(sizes: list[int]) -> nn.Sequential:
+    """Linear + ReLU layers of the given widths."""
     layers: list[nn.Module] = []
     for i in range(len(sizes) - 1):
-        layers.append(nn.Linear(sizes[i], sizes[i + 1]))
-        if activate_last or i < len(sizes) - 2:
-            layers.append(nn.ReLU())
+        layers += [nn.Linear(sizes[i], sizes[i + 1]), nn.ReLU()]
     return nn.Sequential(*layers)
 
 
-class GraphCritic(nn.Module):
-    """convMAAC critic: encoder -> 2 x GCNConv -> node mean -> value.
+class GraphEncoder(nn.Module):
+    """convMAAC critic body: encoder -> 2 x GCNConv -> node mean.
 
-    Shapes: ``state [B, N, F] -> values [B]``; the fixed ``edge_index`` is
-    offset per sample so a batch is one disconnected graph.
+    Shapes: ``state [B, N, F] -> features [B, gcn_hidden]``; the fixed
+    ``edge_index`` is offset per sample so a batch is one disconnected graph.
     """
 
     def __init__(self, obs_dim: int, num_nodes: int, edge_index: torch.Tensor, hidden: int, gcn_hidden: int):
@@ -64,7 +76,7 @@ class GraphCritic(nn.Module):
         self.encoder = mlp([obs_dim, hidden, hidden])
         self.gcn1 = GCNConv(hidden, gcn_hidden)
         self.gcn2 = GCNConv(gcn_hidden, gcn_hidden)
-        self.head = nn.Sequential(mlp([gcn_hidden, hidden, hidden]), nn.Linear(hidden, 1))
+        self.out_dim = gcn_hidden
         self._batched: dict[int, torch.Tensor] = {}
 
     def batched_edge_index(self, batch: int) -> torch.Tensor:
@@ -83,16 +95,47 @@ class GraphCritic(nn.Module):
         ei = self.batched_edge_index(b)
         h = torch.relu(self.gcn1(h, ei))
         h = torch.relu(self.gcn2(h, ei))
-        pooled = h.reshape(b, n, -1).mean(dim=1)
-        return self.head(pooled).squeeze(-1)
+        return h.reshape(b, n, -1).mean(dim=1)
+
+
+class NeighbourAttention(nn.Module):
+    """Multi-head dot-product attention over graph neighbours (thesis eq. 3.12-3.13).
+
+    ``alpha^m_ij = softmax_{j in N(i) + i}(tau (W_Q^m h_i) . (W_K^m h_j))`` and
+    ``h'_i = relu(concat_m sum_j alpha^m_ij W_V^m h_j)``.
+
+    Shapes: ``h_self [B, D]``, ``h_all [B, N, D]``, ``neighbours [B, N]`` bool
+    (True where agent j may send to agent i, self included) -> ``[B, heads * head_dim]``.
+    """
+
+    def __init__(self, dim: int, heads: int, head_dim: int, temperature: float):
+        super().__init__()
+        self.heads, self.head_dim, self.temperature = heads, head_dim, temperature
+        self.q = nn.Linear(dim, heads * head_dim, bias=False)
+        self.k = nn.Linear(dim, heads * head_dim, bias=False)
+        self.v = nn.Linear(dim, heads * head_dim, bias=False)
+        self.out_dim = heads * head_dim
+
+    def forward(self, h_self: torch.Tensor, h_all: torch.Tensor, neighbours: torch.Tensor) -> torch.Tensor:
+        b, n, _ = h_all.shape
+        q = self.q(h_self).view(b, self.heads, 1, self.head_dim)
+        k = self.k(h_all).view(b, n, self.heads, self.head_dim).transpose(1, 2)
+        v = self.v(h_all).view(b, n, self.heads, self.head_dim).transpose(1, 2)
+        scores = self.temperature * (q * k).sum(-1)  # [B, heads, N]
+        scores = scores.masked_fill(~neighbours[:, None, :], float("-inf"))
+        alpha = torch.softmax(scores, dim=-1)
+        agg = (alpha.unsqueeze(-1) * v).sum(dim=2)  # [B, heads, head_dim]
+        return torch.relu(agg.reshape(b, self.out_dim))
 
 
 class MaintenanceActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
-    """Parameter-shared actor; MAAC / convMAAC / IAC critic selected by ``model_config["critic"]``.
+    """Parameter-shared actor; MAAC / convMAAC / IAC critic; optional commMAAC actor.
 
-    ``model_config`` keys: ``critic`` (maac|convmaac|iac), ``num_assets``,
-    ``obs_dim``, ``edge_index`` (list ``[2, E]``), ``actor_hidden``,
-    ``critic_hidden``, ``gcn_hidden``, ``use_lstm``, ``lstm_cell_size``.
+    ``model_config`` keys: ``critic`` (maac|convmaac|iac), ``actor`` (local|comm),
+    ``num_assets``, ``obs_dim``, ``edge_index`` (list ``[2, E]``), ``actor_hidden``,
+    ``critic_hidden``, ``gcn_hidden``, ``use_lstm``, ``critic_lstm``,
+    ``lstm_cell_size``, ``attention_heads``, ``attention_dim``,
+    ``attention_temperature``.
     """
 
     def setup(self) -> None:
@@ -100,28 +143,57 @@ class MaintenanceActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
         self.critic_type = cfg.get("critic", "convmaac")
         if self.critic_type not in CRITICS:
             raise ValueError(f"model.critic: {self.critic_type!r} is not one of {list(CRITICS)}")
+        self.actor_type = cfg.get("actor", "local")
+        if self.actor_type not in ACTORS:
+            raise ValueError(f"model.actor: {self.actor_type!r} is not one of {list(ACTORS)}")
         obs_dim = int(cfg["obs_dim"])
         n = int(cfg["num_assets"])
+        self.num_assets = n
         actor_hidden = list(cfg.get("actor_hidden", (64, 64)))
         critic_hidden = list(cfg.get("critic_hidden", (128, 128)))
         self.use_lstm = bool(cfg.get("use_lstm", False))
+        self.critic_lstm = bool(cfg.get("critic_lstm", False))
+        if self.critic_lstm and not self.use_lstm:
+            raise ValueError("model.critic_lstm: true requires model.use_lstm: true (sequences exist only then)")
         self.lstm_cell_size = int(cfg.get("lstm_cell_size", 64))
+        edge_index = torch.as_tensor(np.asarray(cfg["edge_index"], dtype=np.int64).reshape(2, -1))
 
+        # ---- actor
         self.actor_encoder = mlp([obs_dim] + actor_hidden)
         feat = actor_hidden[-1]
+        if self.actor_type == "comm":
+            if obs_dim != N_DYNAMIC_FEATURES + n:
+                raise ValueError("model.actor: 'comm' needs the one-hot asset id (env.config.include_asset_id: true)")
+            adjacency = torch.eye(n, dtype=torch.bool)
+            adjacency[edge_index[1], edge_index[0]] = True  # row i: who sends to i
+            self.register_buffer("neighbours", adjacency, persistent=False)
+            self.attention = NeighbourAttention(feat, int(cfg.get("attention_heads", 4)),
+                                                int(cfg.get("attention_dim", 16)),
+                                                float(cfg.get("attention_temperature", 1.0)))
+            feat = feat + self.attention.out_dim
         if self.use_lstm:
             self.actor_lstm = nn.LSTM(feat, self.lstm_cell_size, num_layers=2, batch_first=True)
             feat = self.lstm_cell_size
         self.pi = nn.Linear(feat, self.action_space.n)
 
+        # ---- critic (learner only)
         if not self.inference_only:
+            critic = nn.ModuleDict()
             if self.critic_type == "maac":
-                self.critic = nn.Sequential(mlp([n * obs_dim] + critic_hidden), nn.Linear(critic_hidden[-1], 1))
+                critic["body"] = mlp([n * obs_dim] + critic_hidden)
+                out = critic_hidden[-1]
             elif self.critic_type == "iac":
-                self.critic = nn.Sequential(mlp([obs_dim] + critic_hidden), nn.Linear(critic_hidden[-1], 1))
+                critic["body"] = mlp([obs_dim] + critic_hidden)
+                out = critic_hidden[-1]
             else:
-                edge_index = torch.as_tensor(np.asarray(cfg["edge_index"], dtype=np.int64).reshape(2, -1))
-                self.critic = GraphCritic(obs_dim, n, edge_index, critic_hidden[0], int(cfg.get("gcn_hidden", 64)))
+                body = GraphEncoder(obs_dim, n, edge_index, critic_hidden[0], int(cfg.get("gcn_hidden", 64)))
+                critic["body"] = nn.Sequential(body, mlp([body.out_dim] + critic_hidden))
+                out = critic_hidden[-1]
+            if self.critic_lstm:
+                critic["lstm"] = nn.LSTM(out, self.lstm_cell_size, num_layers=2, batch_first=True)
+                out = self.lstm_cell_size
+            critic["value"] = nn.Linear(out, 1)
+            self.critic = critic
 
     # --------------------------------------------------------------- actor
     def get_initial_state(self) -> dict[str, np.ndarray]:
@@ -130,9 +202,21 @@ class MaintenanceActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
         zeros = np.zeros((2, self.lstm_cell_size), dtype=np.float32)
         return {"h": zeros, "c": zeros.copy()}
 
-    def _actor(self, batch: dict[str, Any]) -> dict[str, Any]:
-        obs = batch[Columns.OBS]["obs"]
-        x = self.actor_encoder(obs)
+    def _actor_features(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        own = obs["obs"]
+        h = self.actor_encoder(own)
+        if self.actor_type != "comm":
+            return h
+        state = obs["state"]
+        lead = own.shape[:-1]
+        flat_state = state.reshape(-1, *state.shape[-2:])
+        h_all = self.actor_encoder(flat_state)  # [B*, N, D]
+        index = own.reshape(-1, own.shape[-1])[:, N_DYNAMIC_FEATURES:].argmax(-1)
+        messages = self.attention(h.reshape(-1, h.shape[-1]), h_all, self.neighbours[index])
+        return torch.cat([h, messages.reshape(*lead, -1)], dim=-1)
+
+    def _forward(self, batch: dict[str, Any], **kwargs) -> dict[str, Any]:
+        x = self._actor_features(batch[Columns.OBS])
         out: dict[str, Any] = {}
         if self.use_lstm:
             state = batch[Columns.STATE_IN]
@@ -144,23 +228,26 @@ class MaintenanceActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
         out[Columns.ACTION_DIST_INPUTS] = self.pi(x)
         return out
 
-    def _forward(self, batch: dict[str, Any], **kwargs) -> dict[str, Any]:
-        return self._actor(batch)
-
     # -------------------------------------------------------------- critic
     def compute_values(self, batch: dict[str, Any], embeddings: Any = None) -> torch.Tensor:
         obs = batch[Columns.OBS]
         if self.critic_type == "iac":
             x = obs["obs"]
-            return self.critic(x).squeeze(-1)
-        state = obs["state"]
-        lead = state.shape[:-2]
-        flat = state.reshape(-1, *state.shape[-2:])
-        if self.critic_type == "maac":
-            values = self.critic(flat.reshape(flat.shape[0], -1)).squeeze(-1)
+            lead = x.shape[:-1]
+            feats = self.critic["body"](x.reshape(-1, x.shape[-1]))
         else:
-            values = self.critic(flat)
-        return values.reshape(lead)
+            state = obs["state"]
+            lead = state.shape[:-2]
+            flat = state.reshape(-1, *state.shape[-2:])
+            if self.critic_type == "maac":
+                flat = flat.reshape(flat.shape[0], -1)
+            feats = self.critic["body"](flat)
+        if self.critic_lstm:
+            feats = feats.reshape(*lead, -1)
+            if feats.dim() == 2:  # no time axis: a batch of length-1 sequences
+                feats = feats.unsqueeze(1)
+            feats, _ = self.critic["lstm"](feats)
+        return self.critic["value"](feats).reshape(lead)
 
     def get_non_inference_attributes(self) -> list[str]:
         return ["critic"]

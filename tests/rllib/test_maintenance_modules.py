@@ -8,7 +8,7 @@ from ray.rllib.core.columns import Columns
 
 from envs.maintenance import MaintenanceConfig
 from rllib_ext.maintenance_env import MaintenanceMultiAgentEnv, module_model_config
-from rllib_ext.modules.maintenance import GraphCritic, MaintenanceActorCritic
+from rllib_ext.modules.maintenance import GraphEncoder, MaintenanceActorCritic, NeighbourAttention
 
 
 def make_module(critic="convmaac", inference_only=False, topology="star", **extra):
@@ -69,11 +69,11 @@ def test_permuting_the_batch_permutes_the_outputs():
                           module.forward_inference(pbatch)[Columns.ACTION_DIST_INPUTS], atol=1e-6)
 
 
-def test_gcn_critic_matches_dense_normalised_adjacency():
+def test_gcn_encoder_matches_dense_normalised_adjacency():
     """GCNConv on the batched sparse graph equals D^-1/2 (A + I) D^-1/2 H W (thesis eq. 3.7), per sample."""
     torch.manual_seed(0)
     edge_index = torch.as_tensor(module_model_config(MaintenanceConfig(topology="star"))["edge_index"])
-    critic = GraphCritic(obs_dim=18, num_nodes=9, edge_index=edge_index, hidden=16, gcn_hidden=8)
+    enc = GraphEncoder(obs_dim=18, num_nodes=9, edge_index=edge_index, hidden=16, gcn_hidden=8)
     state = torch.randn(3, 9, 18)
     adj = torch.zeros(9, 9)
     adj[edge_index[0], edge_index[1]] = 1.0
@@ -81,19 +81,70 @@ def test_gcn_critic_matches_dense_normalised_adjacency():
     d = a_hat.sum(1).rsqrt()
     norm = d[:, None] * a_hat * d[None, :]
 
-    def dense(x):
-        h = critic.encoder(x)
-        h = torch.relu(norm @ (h @ critic.gcn1.lin.weight.T) + critic.gcn1.bias)
-        h = torch.relu(norm @ (h @ critic.gcn2.lin.weight.T) + critic.gcn2.bias)
-        return critic.head(h.mean(0)).squeeze(-1)
+    def dense(x, a):
+        h = enc.encoder(x)
+        h = torch.relu(a @ (h @ enc.gcn1.lin.weight.T) + enc.gcn1.bias)
+        h = torch.relu(a @ (h @ enc.gcn2.lin.weight.T) + enc.gcn2.bias)
+        return h.mean(0)
 
-    expected = torch.stack([dense(state[i]) for i in range(3)])
-    assert torch.allclose(critic(state), expected, atol=1e-5)
-    # a wrong normalisation (plain adjacency sum) gives a different value
-    h = critic.encoder(state[0])
-    wrong = torch.relu(a_hat @ (h @ critic.gcn1.lin.weight.T) + critic.gcn1.bias)
-    right = torch.relu(norm @ (h @ critic.gcn1.lin.weight.T) + critic.gcn1.bias)
-    assert not torch.allclose(wrong, right)
+    expected = torch.stack([dense(state[i], norm) for i in range(3)])
+    assert torch.allclose(enc(state), expected, atol=1e-5)
+    # a wrong normalisation (plain A + I) gives a different result
+    wrong = torch.stack([dense(state[i], a_hat) for i in range(3)])
+    assert not torch.allclose(enc(state), wrong, atol=1e-3)
+
+
+def test_neighbour_attention_matches_a_loop_reference_and_respects_the_graph():
+    torch.manual_seed(1)
+    att = NeighbourAttention(dim=6, heads=2, head_dim=3, temperature=0.5)
+    h_all = torch.randn(2, 4, 6)
+    neighbours = torch.tensor([[True, True, False, False], [False, True, True, True]])
+    own = torch.tensor([0, 2])
+    out = att(h_all[torch.arange(2), own], h_all, neighbours)
+    for b in range(2):
+        parts = []
+        for m in range(2):
+            sl = slice(3 * m, 3 * m + 3)
+            q = (att.q.weight[sl] @ h_all[b, own[b]])
+            js = [j for j in range(4) if neighbours[b, j]]
+            logits = torch.stack([0.5 * q @ (att.k.weight[sl] @ h_all[b, j]) for j in js])
+            alpha = torch.softmax(logits, 0)
+            parts.append(sum(a * (att.v.weight[sl] @ h_all[b, j]) for a, j in zip(alpha, js)))
+        assert torch.allclose(out[b], torch.relu(torch.cat(parts)), atol=1e-5)
+    # a non-neighbour's encoding does not change the message
+    h2 = h_all.clone()
+    h2[0, 3] += 10.0
+    assert torch.allclose(att(h2[torch.arange(2), own], h2, neighbours)[0], out[0])
+
+
+def test_comm_actor_uses_neighbours_only():
+    module, _ = make_module("maac", actor="comm", topology="star")
+    obs = torch.zeros(1, 18)
+    obs[0, 9 + 3] = 1.0  # asset 3, a base station: its only neighbour is the router (asset 0)
+    state = torch.randn(1, 9, 18)
+    state[0, 3] = obs[0]
+    base = module.forward_inference({Columns.OBS: {"obs": obs, "state": state}})[Columns.ACTION_DIST_INPUTS]
+    other = state.clone()
+    other[0, 5] += 5.0  # another base station: not a neighbour of asset 3
+    same = module.forward_inference({Columns.OBS: {"obs": obs, "state": other}})[Columns.ACTION_DIST_INPUTS]
+    assert torch.allclose(base, same)
+    router = state.clone()
+    router[0, 0] += 5.0
+    changed = module.forward_inference({Columns.OBS: {"obs": obs, "state": router}})[Columns.ACTION_DIST_INPUTS]
+    assert not torch.allclose(base, changed)
+
+
+def test_critic_lstm_values_over_sequences():
+    module, _ = make_module("convmaac", use_lstm=True, critic_lstm=True, lstm_cell_size=8)
+    batch = {Columns.OBS: {"obs": torch.randn(4, 5, 18), "state": torch.randn(4, 5, 9, 18)}}
+    values = module.compute_values(batch)
+    assert values.shape == (4, 5)
+    # recurrent: a change at t=0 moves the value at t=4
+    batch2 = {Columns.OBS: {"obs": batch[Columns.OBS]["obs"], "state": batch[Columns.OBS]["state"].clone()}}
+    batch2[Columns.OBS]["state"][:, 0] += 3.0
+    assert not torch.allclose(module.compute_values(batch2)[:, 4], values[:, 4])
+    with pytest.raises(ValueError, match="critic_lstm"):
+        make_module("maac", critic_lstm=True)
 
 
 def test_lstm_actor_carries_state():
