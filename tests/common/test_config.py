@@ -55,6 +55,14 @@ def test_errors_name_the_dotted_key(data, match):
         from_mapping(Outer, data, prefix="x")
 
 
+def test_yaml_11_exponent_strings_are_numbers_for_float_fields():
+    assert from_mapping(Inner, {"lr": "3e-4"}).lr == pytest.approx(3e-4)
+    with pytest.raises(ConfigError, match="lr: expected a number"):
+        from_mapping(Inner, {"lr": "fast"})
+    with pytest.raises(ConfigError, match="steps: expected an integer"):
+        from_mapping(Outer, {"steps": "1e3"})
+
+
 def test_optional_accepts_none():
     assert from_mapping(Outer, {"limit": None}).limit is None
     assert from_mapping(Outer, {"limit": 3}).limit == 3
