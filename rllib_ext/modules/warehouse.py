@@ -1,0 +1,128 @@
+"""HSNAC / SNAC networks for warehouse order picking (thesis 4.5.2), with exact action masking.
+
+Workers (:class:`WorkerActorCritic`, one module per worker type, shared by all
+AGVs or all pickers): an actor of ``worker_hidden`` FC layers (thesis 2 x 64,
+ReLU) over the worker's observation, a policy head over every target, and a
+separate critic network of ``critic_hidden`` layers (built only on the
+Learner). Optional distance bias (``distance_bias``, ours)::
+
+    logits_a = pi(o)_a + w_d * distance_a + w_w * [distance_a == 0]
+
+(``distance_a``: normalised shortest path from the worker to target ``a``; 0
+only for its own location, i.e. waiting).
+
+Manager (:class:`ManagerActorCritic`): a shared trunk of ``manager_hidden``
+layers (thesis 3 x 128, ReLU) over the global observation, and a policy head
+(``S`` sector logits) and a value head per worker, held as one ``Linear``
+each and indexed by the worker's one-hot ``worker`` input. Each manager head
+acts as its own RLlib agent (``mgr_<worker>``), so it has its own
+advantages; all heads share the module's parameters.
+
+Masking (both): ``masked = logits + clamp(log(mask), min=finfo.min)``; a masked
+action's logit is ``finfo(float32).min`` below every legal logit, so softmax
+gives it probability exactly 0 (``exp`` underflows) while entropies stay
+finite. The env guarantees at least one legal action (see the fallback in
+:mod:`rllib_ext.warehouse_env`).
+
+Shapes: ``observations [B, F]``, ``action_mask [B, A]``, ``distance [B, A]``
+(worker) or ``worker [B, W]`` (manager) -> logits ``[B, A]``, values ``[B]``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from ray.rllib.core.columns import Columns
+from ray.rllib.core.rl_module.apis import InferenceOnlyAPI, ValueFunctionAPI
+from ray.rllib.core.rl_module.torch import TorchRLModule
+from torch import nn
+
+from rllib_ext.modules.maintenance import mlp
+
+FLOAT_MIN = torch.finfo(torch.float32).min
+
+
+def mask_logits(logits: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """``logits + log(mask)`` with ``log 0`` clamped to the smallest float32 (zero probability, no NaN)."""
+    return logits + torch.clamp(torch.log(mask.to(logits.dtype)), min=FLOAT_MIN)
+
+
+class WorkerActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
+    """Shared actor and separate critic of one worker type (AGV or picker).
+
+    ``model_config`` keys: ``worker_hidden``, ``critic_hidden``, ``distance_bias``,
+    ``distance_bias_init``, ``wait_bias_init``.
+    """
+
+    def setup(self) -> None:
+        cfg = self.model_config
+        obs_dim = int(self.observation_space["observations"].shape[0])
+        hidden = list(cfg.get("worker_hidden", (64, 64)))
+        self.actor_encoder = mlp([obs_dim] + hidden)
+        self.pi = nn.Linear(hidden[-1], self.action_space.n)
+        self.use_distance_bias = bool(cfg.get("distance_bias", True))
+        if self.use_distance_bias:
+            self.distance_weight = nn.Parameter(torch.tensor(float(cfg.get("distance_bias_init", 0.0))))
+            self.wait_weight = nn.Parameter(torch.tensor(float(cfg.get("wait_bias_init", 0.0))))
+        if not self.inference_only:
+            critic_hidden = list(cfg.get("critic_hidden", (64, 64)))
+            self.critic = nn.Sequential(mlp([obs_dim] + critic_hidden), nn.Linear(critic_hidden[-1], 1))
+
+    def logits(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Masked logits ``[B, A]``."""
+        x = self.pi(self.actor_encoder(obs["observations"]))
+        if self.use_distance_bias:
+            d = obs["distance"]
+            x = x + self.distance_weight * d + self.wait_weight * (d == 0).to(x.dtype)
+        return mask_logits(x, obs["action_mask"])
+
+    def _forward(self, batch: dict[str, Any], **kwargs) -> dict[str, Any]:
+        return {Columns.ACTION_DIST_INPUTS: self.logits(batch[Columns.OBS])}
+
+    def compute_values(self, batch: dict[str, Any], embeddings: Any = None) -> torch.Tensor:
+        return self.critic(batch[Columns.OBS]["observations"]).squeeze(-1)
+
+    def get_non_inference_attributes(self) -> list[str]:
+        return ["critic"]
+
+
+class ManagerActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
+    """Feudal manager: shared FC trunk, a sector-policy head and a value head per worker.
+
+    ``model_config`` keys: ``manager_hidden``, ``num_workers``, ``num_sectors``.
+    The value heads (``critic``) read the same trunk; on the Learner they get
+    their own optimizer (the critic learning rate), the trunk and policy heads the actor's.
+    """
+
+    def setup(self) -> None:
+        cfg = self.model_config
+        obs_dim = int(self.observation_space["observations"].shape[0])
+        hidden = list(cfg.get("manager_hidden", (128, 128, 128)))
+        self.num_workers = int(cfg["num_workers"])
+        self.num_sectors = int(self.action_space.n)
+        self.trunk = mlp([obs_dim] + hidden)
+        self.pi = nn.Linear(hidden[-1], self.num_workers * self.num_sectors)
+        if not self.inference_only:
+            self.critic = nn.Linear(hidden[-1], self.num_workers)
+
+    def _head(self, obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        h = self.trunk(obs["observations"])
+        return h, obs["worker"].argmax(-1)
+
+    def logits(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        h, worker = self._head(obs)
+        all_heads = self.pi(h).reshape(*h.shape[:-1], self.num_workers, self.num_sectors)
+        idx = worker[..., None, None].expand(*worker.shape, 1, self.num_sectors)
+        mine = torch.gather(all_heads, -2, idx).squeeze(-2)
+        return mask_logits(mine, obs["action_mask"])
+
+    def _forward(self, batch: dict[str, Any], **kwargs) -> dict[str, Any]:
+        return {Columns.ACTION_DIST_INPUTS: self.logits(batch[Columns.OBS])}
+
+    def compute_values(self, batch: dict[str, Any], embeddings: Any = None) -> torch.Tensor:
+        h, worker = self._head(batch[Columns.OBS])
+        return torch.gather(self.critic(h), -1, worker[..., None]).squeeze(-1)
+
+    def get_non_inference_attributes(self) -> list[str]:
+        return ["critic"]

@@ -1,0 +1,54 @@
+"""The warehouse variant of the ``model`` section (HSNAC / SNAC, thesis 4.5.2).
+
+Registered with :func:`rllib_ext.training.register_model_section` for
+``env.name: warehouse``, so a warehouse experiment's ``model`` section maps
+onto :class:`WarehouseModelSection` (and the maintenance one onto
+``ModelSection``). Pure dataclass: importing it loads neither Ray nor torch.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from envs.common.config import require
+
+
+@dataclass(frozen=True)
+class WarehouseModelSection:
+    """The ``model`` section of a warehouse experiment: hierarchy, networks and masking."""
+
+    hierarchy: Literal["hsnac", "snac"] = "hsnac"
+    """``hsnac``: a manager assigns each worker that needs a target a sector, then the
+    worker picks a target inside it (thesis 4.5.2). ``snac``: the same worker networks
+    with no manager, choosing over the whole warehouse."""
+    manager_hidden: tuple[int, ...] = (128, 128, 128)
+    """Widths of the manager's shared FC trunk (thesis: 3 x 128, ReLU)."""
+    worker_hidden: tuple[int, ...] = (64, 64)
+    """Widths of a worker actor's FC layers (thesis: 2 x 64, ReLU); one network per worker type."""
+    critic_hidden: tuple[int, ...] = (64, 64)
+    """Widths of a worker critic's FC layers (thesis: 2 x 64, a separate network)."""
+    mask_manager: bool = True
+    """The manager may only assign a worker a sector that holds at least one of the
+    worker's legal targets (its own location always counts). Off: any sector, and the
+    worker falls back to its whole-warehouse mask when the sector holds no legal target."""
+    manager_reward: Literal["sum", "worker"] = "sum"
+    """Reward of the manager's head for worker ``i``: the sum of all workers' rewards
+    (``sum``, the default of the issue) or worker ``i``'s own reward (``worker``)."""
+    distance_bias: bool = True
+    """Add ``w_d * distance(here, target) + w_w * [target == here]`` to each worker's
+    logits, with learnable scalars ``w_d, w_w`` (ours, not the thesis's: gives the
+    MLP a per-action feature it otherwise has to learn per output unit)."""
+    distance_bias_init: float = 0.0
+    """Initial ``w_d`` (per normalised distance; 0 = the thesis's network at initialisation)."""
+    wait_bias_init: float = 0.0
+    """Initial ``w_w`` (the logit bonus of waiting in place)."""
+
+    def __post_init__(self) -> None:
+        for name in ("manager_hidden", "worker_hidden", "critic_hidden"):
+            value = getattr(self, name)
+            require(len(value) >= 1 and all(w >= 1 for w in value), name, value,
+                    "must be a non-empty list of widths >= 1")
+        for name in ("distance_bias_init", "wait_bias_init"):
+            value = getattr(self, name)
+            require(abs(value) < 1e3, name, value, "must be a finite number of magnitude < 1000")
