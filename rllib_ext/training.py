@@ -155,9 +155,35 @@ class TrainingSection:
     """Where experiment directories go (relative to the working directory)."""
     name: Optional[str] = None
     """Experiment directory name; default ``<config file stem>-<timestamp>``."""
+    restart_failed_env_runners: bool = True
+    """Replace an EnvRunner that died (its env raised, its process was lost) with a fresh
+    copy and keep training (RLlib ``fault_tolerance``); needs ``num_env_runners >= 1``."""
+    max_env_runner_restarts: int = 1000
+    """How many EnvRunner restarts a trial tolerates."""
+    env_runner_restart_delay_s: float = 1.0
+    """Seconds between EnvRunner restarts (RLlib's default is 60)."""
+    restart_failed_sub_environments: bool = False
+    """Recreate a failed sub-env inside its EnvRunner instead of restarting the runner."""
+    max_trial_failures: int = 0
+    """Tune retries a failed trial from its last checkpoint this many times (-1: forever)."""
+    fault_injection_step: Optional[int] = None
+    """Testing only: an env of a remote EnvRunner raises once at this step of its life
+    (the one-shot is recorded in ``fault_injection_marker``)."""
+    fault_injection_marker: Optional[str] = None
+    """Absolute path of the file that records that the injected fault has happened."""
 
     def __post_init__(self) -> None:
         require(self.iterations >= 1, "iterations", self.iterations, "must be >= 1")
+        require(self.max_env_runner_restarts >= 0, "max_env_runner_restarts", self.max_env_runner_restarts,
+                "must be >= 0")
+        require(self.env_runner_restart_delay_s >= 0, "env_runner_restart_delay_s", self.env_runner_restart_delay_s,
+                "must be >= 0")
+        require(self.max_trial_failures >= -1, "max_trial_failures", self.max_trial_failures, "must be >= -1")
+        if self.fault_injection_step is not None:
+            require(self.fault_injection_step >= 1, "fault_injection_step", self.fault_injection_step, "must be >= 1")
+            require(bool(self.fault_injection_marker) and os.path.isabs(self.fault_injection_marker),
+                    "fault_injection_marker", self.fault_injection_marker,
+                    "must be an absolute path when fault_injection_step is set")
         require(self.num_env_runners >= 0, "num_env_runners", self.num_env_runners, "must be >= 0")
         require(self.num_envs_per_env_runner >= 1, "num_envs_per_env_runner", self.num_envs_per_env_runner, "must be >= 1")
         require(self.num_cpus_for_main_process >= 1, "num_cpus_for_main_process", self.num_cpus_for_main_process,
@@ -225,8 +251,27 @@ def _section(cls, name):
     return parse
 
 
+#: ``env.name`` -> the dataclass of that domain's ``model`` section (default :class:`ModelSection`).
+MODEL_SECTIONS: dict[str, type] = {}
+
+
+def register_model_section(env_name: str, cls: type) -> None:
+    MODEL_SECTIONS[env_name] = cls
+
+
+def _parse_model(value, raw):
+    if "warehouse" not in MODEL_SECTIONS:
+        from rllib_ext.warehouse_config import WarehouseModelSection
+
+        register_model_section("warehouse", WarehouseModelSection)
+    env = raw.get("env")
+    env_name = env.get("name") if isinstance(env, dict) else None
+    return from_mapping(MODEL_SECTIONS.get(env_name, ModelSection), value or {}, prefix="model")
+
+
 exp_mod.register_section("algorithm", _parse_algorithm)
-for _cls, _name in ((ModelSection, "model"), (TrainingSection, "training"), (TuneSection, "tune")):
+exp_mod.register_section("model", _parse_model)
+for _cls, _name in ((TrainingSection, "training"), (TuneSection, "tune")):
     exp_mod.register_section(_name, _section(_cls, _name))
 
 
@@ -252,6 +297,10 @@ def build_algorithm_config(experiment: exp_mod.Experiment):
 def _ensure_builders() -> None:
     if "maintenance" not in BUILDERS:
         register_builder("maintenance", build_maintenance_config)
+    if "warehouse" not in BUILDERS:
+        from rllib_ext.warehouse_training import build_warehouse_config
+
+        register_builder("warehouse", build_warehouse_config)
 
 
 def build_maintenance_config(experiment: exp_mod.Experiment):
@@ -317,6 +366,24 @@ def build_maintenance_config(experiment: exp_mod.Experiment):
         .callbacks(MaintenanceMetrics)
         .debugging(seed=training.seed)
     )
+    apply_fault_tolerance(config, training)
+    return config
+
+
+def apply_fault_tolerance(config, training: TrainingSection):
+    """EnvRunner restarts (RLlib ``fault_tolerance``) and the test-only injected env fault."""
+    config.fault_tolerance(
+        restart_failed_env_runners=training.restart_failed_env_runners,
+        max_num_env_runner_restarts=training.max_env_runner_restarts,
+        delay_between_env_runner_restarts_s=training.env_runner_restart_delay_s,
+        restart_failed_sub_environments=training.restart_failed_sub_environments,
+    )
+    if training.fault_injection_step is not None:
+        # Read (and removed) by the RLlib env wrappers, e.g. rllib_ext.maintenance_env.
+        config.env_config = dict(config.env_config) | {
+            "_fault_injection_step": training.fault_injection_step,
+            "_fault_injection_marker": training.fault_injection_marker,
+        }
     return config
 
 
