@@ -152,6 +152,12 @@ def _load_training_experiment(args: argparse.Namespace):
 
 
 def cmd_train(args: argparse.Namespace, sweep: bool = False) -> int:
+    if getattr(args, "address", None):
+        # Ray 2.60 heads use token auth and a client sends ~/.ray/auth_token only in
+        # token mode; Ray reads the mode when it is first imported, so set it first.
+        import os
+
+        os.environ.setdefault("RAY_AUTH_MODE", "token")
     experiment = _load_training_experiment(args)
     from rllib_ext.run import print_summary, run
 
@@ -225,7 +231,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("tune", help="a Ray Tune sweep over the config's tune.grid")
     p.add_argument("config", metavar="CONFIG.yaml")
     p.add_argument("--address", default=None, help="Ray cluster to use (auto|HOST:PORT); default: start a local one")
-    p.add_argument("--resume", metavar="EXPERIMENT_DIR", default=None, help="continue an interrupted sweep")
+    p.add_argument("--resume", metavar="EXPERIMENT_DIR", nargs="?", const="", default=None,
+                   help="continue an interrupted sweep (default directory: the config's training.output_dir/name)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     add_set(p)
     p.set_defaults(func=cmd_tune)

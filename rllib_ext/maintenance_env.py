@@ -17,6 +17,7 @@ PettingZoo dict round trip), so sampling pays for RLlib, not for the wrapper.
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 import gymnasium as gym
@@ -31,7 +32,7 @@ ENV_NAME = "coopmarl_maintenance"
 
 #: Keys of the RLlib ``env_config`` that configure this wrapper rather than the
 #: simulator (everything else must be a MaintenanceConfig field).
-WRAPPER_KEYS = ("reward_scale",)
+WRAPPER_KEYS = ("reward_scale", "_fault_injection_step", "_fault_injection_marker")
 
 
 class MaintenanceMultiAgentEnv(MultiAgentEnv):
@@ -39,17 +40,29 @@ class MaintenanceMultiAgentEnv(MultiAgentEnv):
 
     ``reward_scale`` (wrapper option) multiplies the reward handed to RLlib,
     for learning only (domain metrics are unaffected); default 1.
+
+    ``_fault_injection_step`` / ``_fault_injection_marker`` (wrapper options,
+    testing only; set from ``training.fault_injection_*``): the env of a remote
+    EnvRunner (``worker_index >= 1``) raises :class:`InjectedEnvFault` at that
+    step of its life, once per marker file, so that the EnvRunner dies and
+    RLlib's fault tolerance has to restart it.
     """
 
     def __init__(self, config: dict[str, Any] | MaintenanceConfig | None = None):
         super().__init__()
         self.reward_scale = 1.0
+        self._fault_step = self._fault_marker = None
+        self._life_steps = 0
         if isinstance(config, MaintenanceConfig):
             self.env_config = config
         else:
             # RLlib passes an EnvContext (a dict subclass with worker info).
             fields = dict(config or {})
             self.reward_scale = float(fields.pop("reward_scale", 1.0))
+            self._fault_step = fields.pop("_fault_injection_step", None)
+            self._fault_marker = fields.pop("_fault_injection_marker", None)
+            if getattr(config, "worker_index", 0) < 1:
+                self._fault_step = None  # only remote EnvRunners fail
             self.env_config = from_mapping(MaintenanceConfig, fields)
         self.core = MaintenanceCore(self.env_config)
         n, f = self.env_config.num_assets, self.core.obs_dim
@@ -80,6 +93,8 @@ class MaintenanceMultiAgentEnv(MultiAgentEnv):
         for agent, action in action_dict.items():
             buf[int(agent[6:])] = int(action)
         core = self.core
+        if self._fault_step is not None:
+            _inject_fault(self)
         reward = core.step(buf) * self.reward_scale
         self._availability += core.last_availability
         self._requests += int(np.count_nonzero(core.requested))
@@ -107,6 +122,24 @@ class MaintenanceMultiAgentEnv(MultiAgentEnv):
         obs = self.core.obs
         state = obs.copy()
         return {a: {"obs": state[i], "state": state} for i, a in enumerate(self.possible_agents)}
+
+
+class InjectedEnvFault(RuntimeError):
+    """The deliberate env failure of ``training.fault_injection_step`` (fault-tolerance tests)."""
+
+
+def _inject_fault(env: MaintenanceMultiAgentEnv) -> None:
+    env._life_steps += 1
+    if env._life_steps != env._fault_step:
+        return
+    try:  # exclusive create: exactly one env in the whole run raises
+        fd = os.open(env._fault_marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except FileExistsError:
+        return
+    os.write(fd, f"pid {os.getpid()} step {env._life_steps}\n".encode())
+    os.close(fd)
+    raise InjectedEnvFault(f"injected env fault at step {env._life_steps} (training.fault_injection_step)")
+
 
 
 def env_creator(config: dict[str, Any]) -> MaintenanceMultiAgentEnv:

@@ -37,6 +37,27 @@ def grid_points(experiment: exp_mod.Experiment) -> list[dict[str, Any]]:
     return points
 
 
+#: Seconds to wait for a TCP connection to ``--address`` before giving up. Ray's
+#: own client retries an unreachable GCS for a minute or more.
+CONNECT_TIMEOUT_S = 5.0
+
+
+def check_reachable(address: str, timeout: float = CONNECT_TIMEOUT_S) -> None:
+    """ConfigError within ``timeout`` seconds when nothing listens at ``HOST:PORT`` (``auto`` is Ray's)."""
+    import socket
+
+    if address in ("auto", "local") or address.startswith("ray://"):
+        return
+    host, sep, port = address.rpartition(":")
+    if not sep or not host or not port.isdigit():
+        raise ConfigError(f"--address {address!r}: expected auto or HOST:PORT")
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout).close()
+    except OSError as err:
+        raise ConfigError(f"--address {address!r}: no Ray cluster reachable there within {timeout:g}s ({err}); "
+                          f"start one with cluster/start_head.sh or omit --address for a local Ray") from None
+
+
 def start_ray(address: str | None) -> float:
     """Connect to ``address`` (or start a local Ray sized to the machine); returns cluster CPUs."""
     import ray
@@ -45,6 +66,7 @@ def start_ray(address: str | None) -> float:
         return float(ray.cluster_resources().get("CPU", 0))
     if address:
         os.environ.setdefault("RAY_AUTH_MODE", "token")  # Ray 2.60 heads use token auth
+        check_reachable(address)
         try:
             ray.init(address=address, log_to_driver=False)
         except Exception as err:  # ConnectionError, auth errors, timeouts
@@ -94,14 +116,16 @@ def run(experiment: exp_mod.Experiment, *, sweep: bool, address: str | None = No
             checkpoint_frequency=training.checkpoint_every,
             checkpoint_at_end=True,
         ),
+        failure_config=tune.FailureConfig(max_failures=training.max_trial_failures),
         verbose=0 if quiet else 1,
     )
-    if resume:
-        path = Path(resume)
-        if not tune.Tuner.can_restore(str(path)):
-            raise ConfigError(f"--resume {resume!r}: no restorable Tune experiment there")
+    if resume is not None:
+        path = resume_dir(experiment, resume)
+        # Finished trials stay as they are; unfinished and errored ones continue
+        # from their last checkpoint. Tune restores by unpickling its state: only
+        # resume experiment directories you trust.
         tuner = tune.Tuner.restore(str(path), trainable=algo_class, resume_unfinished=True,
-                                   param_space=param_space)
+                                   resume_errored=True, param_space=param_space)
         exp_dir = path
     else:
         tuner = tune.Tuner(
@@ -130,6 +154,34 @@ def run(experiment: exp_mod.Experiment, *, sweep: bool, address: str | None = No
     if errors and len(errors) == len(results):
         raise RuntimeError(f"every trial failed; first error: {errors[0]}")
     return summary
+
+
+def resume_dir(experiment: exp_mod.Experiment, resume: str) -> Path:
+    """The experiment directory ``--resume`` names; ``""`` means the config's own.
+
+    The config's own is ``training.output_dir/training.name``, or without a
+    ``training.name`` the newest ``<config stem>-<timestamp>`` directory there.
+    """
+    from ray import tune
+
+    _, _, training = tr.sections(experiment)
+    if resume:
+        path = Path(resume)
+    else:
+        storage = Path(training.output_dir)
+        if training.name:
+            path = storage / training.name
+        else:
+            stem = Path(str(experiment.path or "experiment")).stem
+            candidates = sorted((p for p in storage.glob(f"{stem}-*") if p.is_dir()), key=lambda p: p.stat().st_mtime)
+            if not candidates:
+                raise ConfigError(f"--resume: no experiment directory {storage}/{stem}-* to resume "
+                                  f"(name one: --resume EXPERIMENT_DIR)")
+            path = candidates[-1]
+    path = path.resolve()
+    if not tune.Tuner.can_restore(str(path)):
+        raise ConfigError(f"--resume {str(path)!r}: no restorable Tune experiment there")
+    return path
 
 
 def _summary_metrics(metrics: dict[str, Any]) -> dict[str, Any]:
