@@ -111,15 +111,20 @@ class ModulePolicy:
         return actions.numpy().astype(np.int64)
 
 
-def evaluate(checkpoint: str | Path, episodes: int, seed: int, explore: bool = False, progress=None) -> dict[str, Any]:
-    """Dispatch to the evaluator registered for the checkpoint's env."""
+def evaluate(checkpoint: str | Path, episodes: int, seed: int, explore: bool = False, progress=None,
+             **options) -> dict[str, Any]:
+    """Dispatch to the evaluator registered for the checkpoint's env (``options``: evaluator extras, e.g. ``plot``)."""
     experiment = load_experiment(checkpoint)
     if "maintenance" not in EVALUATORS:
         register_evaluator("maintenance", evaluate_maintenance)
+    if "warehouse" not in EVALUATORS:
+        from rllib_ext.warehouse_training import evaluate_warehouse
+
+        register_evaluator("warehouse", evaluate_warehouse)
     fn = EVALUATORS.get(experiment.env.name)
     if fn is None:
         raise ConfigError(f"{checkpoint}: no evaluator for env {experiment.env.name!r} yet")
-    return fn(checkpoint, experiment, episodes, seed, explore, progress)
+    return fn(checkpoint, experiment, episodes, seed, explore, progress, **options)
 
 
 def evaluate_maintenance(checkpoint, experiment, episodes: int, seed: int, explore: bool = False,
