@@ -178,7 +178,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from rllib_ext.evaluate import evaluate
 
     progress = Progress("evaluate", enabled=not args.quiet)
-    result = evaluate(args.checkpoint, args.episodes, args.seed, explore=args.explore, progress=progress)
+    options = {"plot": args.plot} if getattr(args, "plot", None) else {}
+    result = evaluate(args.checkpoint, args.episodes, args.seed, explore=args.explore, progress=progress, **options)
     if args.json:
         print(json.dumps(result))
         return EXIT_OK
@@ -187,6 +188,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     for name, metrics in result["baselines"].items():
         print()
         print(_metrics_table(f"{name} heuristic, same episodes", metrics, None))
+    if result.get("similarity_png"):
+        print(f"\npicker similarity heatmap: {result['similarity_png']}")
     return EXIT_OK
 
 
@@ -244,6 +247,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--explore", action="store_true", help="sample actions instead of taking the most likely")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.add_argument("--plot", metavar="OUT.png", default=None,
+                   help="where to write the evaluation figure (warehouse: picker similarity heatmap)")
     p.set_defaults(func=cmd_evaluate)
 
     helps = {
