@@ -27,6 +27,10 @@ the ``critic`` attribute, which the EnvRunners' and exported copies lack):
 ``iac``
     2-layer FCN on the agent's own observation only.
 
+The centralised critics read each node's dynamic features only (not the
+one-hot id): position (MAAC) or graph structure (convMAAC) identifies a node,
+and the convMAAC critic's parameter count stays independent of N.
+
 With ``critic_lstm`` (requires ``use_lstm``) a 2-layer LSTM follows the
 critic's features, as in the thesis. RLlib computes values on the Learner over
 the training sequences (``max_seq_len``), so the critic LSTM starts each
@@ -38,6 +42,7 @@ where ``...`` is ``[B]`` or ``[B, T]`` (with the LSTM). Values come back as ``[.
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import numpy as np
@@ -61,18 +66,35 @@ def mlp(sizes: list[int]) -> nn.Sequential:
 
 
 class GraphEncoder(nn.Module):
-    """convMAAC critic body: encoder -> 2 x GCNConv -> node mean.
+    """convMAAC critic body: encoder -> 2 GCN layers -> node mean.
 
-    Shapes: ``state [B, N, F] -> features [B, gcn_hidden]``; the fixed
-    ``edge_index`` is offset per sample so a batch is one disconnected graph.
+    Each GCN layer is a ``torch_geometric.nn.GCNConv`` (its weights, bias and
+    its ``gcn_norm`` symmetric normalisation with self loops, thesis eq. 3.7).
+    ``impl="sparse"`` (default) precomputes the normalised adjacency once and
+    propagates a whole batch with one sparse matmul per layer; ``impl="pyg"``
+    calls GCNConv on the batch as one disconnected graph. Both compute the same
+    function (tested); the sparse path is much faster on CPU for large N.
+
+    Shapes: ``state [B, N, F] -> features [B, gcn_hidden]``.
     """
 
-    def __init__(self, obs_dim: int, num_nodes: int, edge_index: torch.Tensor, hidden: int, gcn_hidden: int):
+    def __init__(self, obs_dim: int, num_nodes: int, edge_index: torch.Tensor, hidden: int, gcn_hidden: int,
+                 impl: str = "sparse"):
         super().__init__()
         from torch_geometric.nn import GCNConv
+        from torch_geometric.nn.conv.gcn_conv import gcn_norm
 
+        if impl not in ("sparse", "pyg"):
+            raise ValueError(f"model.gcn_impl: {impl!r} is not one of ['sparse', 'pyg']")
+        self.impl = impl
         self.num_nodes = num_nodes
         self.register_buffer("edge_index", edge_index, persistent=False)
+        ei, w = gcn_norm(edge_index, None, num_nodes=num_nodes, add_self_loops=True)
+        # out_i = sum over edges j -> i of w_ji x_j  (edge_index row 0: source, row 1: target)
+        with warnings.catch_warnings():  # "sparse CSR support is in beta"
+            warnings.simplefilter("ignore")
+            adj = torch.sparse_coo_tensor(ei.flip(0), w, (num_nodes, num_nodes)).coalesce().to_sparse_csr()
+        self.register_buffer("norm_adj", adj, persistent=False)
         self.encoder = mlp([obs_dim, hidden, hidden])
         self.gcn1 = GCNConv(hidden, gcn_hidden)
         self.gcn2 = GCNConv(gcn_hidden, gcn_hidden)
@@ -89,13 +111,29 @@ class GraphEncoder(nn.Module):
             self._batched[batch] = cached
         return cached
 
-    def forward(self, state: torch.Tensor) -> torch.Tensor:
+    def _propagate(self, conv, h: torch.Tensor) -> torch.Tensor:
+        """One GCN layer on ``h [B, N, D]`` with the precomputed normalised adjacency."""
+        b, n, _ = h.shape
+        x = conv.lin(h)  # [B, N, D']
+        flat = x.transpose(0, 1).reshape(n, -1)  # [N, B * D']
+        out = (self.norm_adj @ flat).reshape(n, b, -1).transpose(0, 1)
+        return out + conv.bias
+
+    def node_embeddings(self, state: torch.Tensor) -> torch.Tensor:
+        """``state [B, N, F] -> [B, N, gcn_hidden]`` after both GCN layers."""
         b, n, _ = state.shape
-        h = self.encoder(state).reshape(b * n, -1)
+        h = self.encoder(state)
+        if self.impl == "sparse":
+            h = torch.relu(self._propagate(self.gcn1, h))
+            return torch.relu(self._propagate(self.gcn2, h))
         ei = self.batched_edge_index(b)
+        h = h.reshape(b * n, -1)
         h = torch.relu(self.gcn1(h, ei))
         h = torch.relu(self.gcn2(h, ei))
-        return h.reshape(b, n, -1).mean(dim=1)
+        return h.reshape(b, n, -1)
+
+    def forward(self, state: torch.Tensor) -> torch.Tensor:
+        return self.node_embeddings(state).mean(dim=1)
 
 
 class NeighbourAttention(nn.Module):
@@ -179,14 +217,20 @@ class MaintenanceActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
         # ---- critic (learner only)
         if not self.inference_only:
             critic = nn.ModuleDict()
+            # Centralised critics read the state without the one-hot ids: a node's
+            # position (MAAC) or its place in the graph (convMAAC) identifies it, and
+            # dropping the ids keeps the convMAAC critic's size independent of N.
+            node_dim = min(obs_dim, N_DYNAMIC_FEATURES)
+            self.critic_node_dim = node_dim
             if self.critic_type == "maac":
-                critic["body"] = mlp([n * obs_dim] + critic_hidden)
+                critic["body"] = mlp([n * node_dim] + critic_hidden)
                 out = critic_hidden[-1]
             elif self.critic_type == "iac":
                 critic["body"] = mlp([obs_dim] + critic_hidden)
                 out = critic_hidden[-1]
             else:
-                body = GraphEncoder(obs_dim, n, edge_index, critic_hidden[0], int(cfg.get("gcn_hidden", 64)))
+                body = GraphEncoder(node_dim, n, edge_index, critic_hidden[0], int(cfg.get("gcn_hidden", 64)),
+                                    impl=cfg.get("gcn_impl", "sparse"))
                 critic["body"] = nn.Sequential(body, mlp([body.out_dim] + critic_hidden))
                 out = critic_hidden[-1]
             if self.critic_lstm:
@@ -236,7 +280,7 @@ class MaintenanceActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
             lead = x.shape[:-1]
             feats = self.critic["body"](x.reshape(-1, x.shape[-1]))
         else:
-            state = obs["state"]
+            state = obs["state"][..., : self.critic_node_dim]
             lead = state.shape[:-2]
             flat = state.reshape(-1, *state.shape[-2:])
             if self.critic_type == "maac":

@@ -74,6 +74,8 @@ def test_gcn_encoder_matches_dense_normalised_adjacency():
     torch.manual_seed(0)
     edge_index = torch.as_tensor(module_model_config(MaintenanceConfig(topology="star"))["edge_index"])
     enc = GraphEncoder(obs_dim=18, num_nodes=9, edge_index=edge_index, hidden=16, gcn_hidden=8)
+    pyg = GraphEncoder(obs_dim=18, num_nodes=9, edge_index=edge_index, hidden=16, gcn_hidden=8, impl="pyg")
+    pyg.load_state_dict(enc.state_dict())
     state = torch.randn(3, 9, 18)
     adj = torch.zeros(9, 9)
     adj[edge_index[0], edge_index[1]] = 1.0
@@ -89,9 +91,27 @@ def test_gcn_encoder_matches_dense_normalised_adjacency():
 
     expected = torch.stack([dense(state[i], norm) for i in range(3)])
     assert torch.allclose(enc(state), expected, atol=1e-5)
+    assert torch.allclose(pyg(state), expected, atol=1e-5)  # GCNConv's own message passing agrees
     # a wrong normalisation (plain A + I) gives a different result
     wrong = torch.stack([dense(state[i], a_hat) for i in range(3)])
     assert not torch.allclose(enc(state), wrong, atol=1e-3)
+
+
+def test_permuting_agents_permutes_gcn_node_embeddings():
+    torch.manual_seed(2)
+    cfg = MaintenanceConfig(topology="tree", num_assets=13, branching=3)
+    edge_index = torch.as_tensor(module_model_config(cfg)["edge_index"])
+    enc = GraphEncoder(obs_dim=9, num_nodes=13, edge_index=edge_index, hidden=16, gcn_hidden=8)
+    perm = torch.randperm(13)
+    inverse = torch.empty_like(perm)
+    inverse[perm] = torch.arange(13)
+    permuted = GraphEncoder(obs_dim=9, num_nodes=13, edge_index=inverse[edge_index], hidden=16, gcn_hidden=8)
+    permuted.load_state_dict(enc.state_dict())
+    state = torch.randn(2, 13, 9)
+    emb = enc.node_embeddings(state)
+    emb_p = permuted.node_embeddings(state[:, perm])
+    assert torch.allclose(emb[:, perm], emb_p, atol=1e-5)
+    assert torch.allclose(enc(state), permuted(state[:, perm]), atol=1e-5)  # the pooled value is invariant
 
 
 def test_neighbour_attention_matches_a_loop_reference_and_respects_the_graph():
