@@ -1,0 +1,243 @@
+"""Warehouse HSNAC/SNAC on RLlib: the time-scale env, sector masks and fallback, exact masking, module shapes."""
+
+import numpy as np
+import pytest
+import torch
+from ray.rllib.core.columns import Columns
+
+from envs.warehouse.core import SMALL, WarehouseConfig
+from rllib_ext.modules.warehouse import ManagerActorCritic, WorkerActorCritic, mask_logits
+from rllib_ext.warehouse_config import WarehouseModelSection
+from rllib_ext.warehouse_env import WarehouseMultiAgentEnv, module_of
+from rllib_ext.warehouse_training import ModulesPolicy, module_specs
+
+
+def make_env(hierarchy="hsnac", **model):
+    return WarehouseMultiAgentEnv(warehouse=WarehouseConfig(**SMALL, enforce_masks=True),
+                                  model=WarehouseModelSection(hierarchy=hierarchy, **model))
+
+
+def build_modules(env, inference_only=False, seed=0):
+    torch.manual_seed(seed)
+    out = {}
+    for mid, spec in module_specs(env, env.model).items():
+        out[mid] = spec.module_class(observation_space=spec.observation_space, action_space=spec.action_space,
+                                     inference_only=inference_only, model_config=spec.model_config)
+    return out
+
+
+def to_batch(obs_list):
+    return {k: torch.from_numpy(np.stack([o[k] for o in obs_list])) for k in obs_list[0]}
+
+
+# ------------------------------------------------------------------ masking
+def test_mask_logits_gives_exactly_zero_probability_and_finite_entropy():
+    logits = torch.randn(64, 50) * 30
+    mask = (torch.rand(64, 50) < 0.1).to(torch.int8)
+    mask[:, 7] = 1
+    masked = mask_logits(logits, mask)
+    probs = torch.softmax(masked, -1)
+    assert torch.all(probs[mask == 0] == 0.0)
+    assert torch.allclose(probs.sum(-1), torch.ones(64))
+    dist = torch.distributions.Categorical(logits=masked)
+    assert torch.isfinite(dist.entropy()).all()
+    draws = dist.sample((200,))  # [200, 64]
+    assert mask.gather(1, draws.T).all()
+    # legal logits are unchanged up to the softmax normalisation
+    legal = mask.bool()
+    ref = torch.softmax(logits.masked_fill(~legal, float("-inf")), -1)
+    assert torch.allclose(probs, ref, atol=1e-6)
+
+
+@pytest.mark.parametrize("hierarchy", ["hsnac", "snac"])
+def test_masked_actions_never_reach_the_env_with_random_weights(hierarchy):
+    env = make_env(hierarchy)  # enforce_masks: the core raises on any masked target
+    modules = build_modules(env, inference_only=True)
+    policy = ModulesPolicy(modules, explore=True, seed=1)
+    for episode in range(3):
+        obs, _ = env.reset(seed=episode)
+        steps = 0
+        while True:
+            actions = policy(obs)
+            for agent, a in actions.items():
+                assert obs[agent]["action_mask"][a] == 1, (agent, a)
+            obs, _, term, trunc, _ = env.step(actions)
+            steps += 1
+            if term["__all__"] or trunc["__all__"]:
+                break
+        assert env.core.done and steps > 10
+
+
+# --------------------------------------------------------------- time scales
+def test_manager_acts_first_and_only_for_workers_that_need_a_target():
+    env = make_env("hsnac")
+    rng = np.random.default_rng(0)
+    obs, _ = env.reset(seed=3)
+    rounds = 0
+    while True:
+        deciding = set(np.flatnonzero(env.core.needs_decision()))
+        assert deciding, "an env step with nobody to decide"
+        assert set(obs) == {env.managers[i] for i in deciding}  # manager heads only, of deciding workers
+        for m in obs:
+            assert obs[m]["worker"].argmax() == env.managers.index(m)
+        t_before = env.core.t
+        sectors = {m: int(rng.choice(np.flatnonzero(o["action_mask"]))) for m, o in obs.items()}
+        obs, rewards, term, trunc, infos = env.step(sectors)
+        assert env.core.t == t_before  # the manager's step does not advance the warehouse
+        assert set(obs) == {env.workers[i] for i in deciding}
+        for w, o in obs.items():
+            assert infos[w]["sector"] == sectors["mgr_" + w]
+        actions = {w: int(rng.choice(np.flatnonzero(o["action_mask"]))) for w, o in obs.items()}
+        obs, rewards, term, trunc, infos = env.step(actions)
+        assert env.core.t > t_before
+        rounds += 1
+        if term["__all__"] or trunc["__all__"]:
+            break
+    assert rounds > 10
+    assert set(obs) == set(env.possible_agents)  # every agent sees the end
+
+
+def test_snac_shows_only_deciding_workers_and_skips_idle_warehouse_steps():
+    env = make_env("snac")
+    rng = np.random.default_rng(1)
+    obs, _ = env.reset(seed=0)
+    total = np.zeros(env.core.W)
+    env_steps = 0
+    while True:
+        assert set(obs) == {env.workers[i] for i in np.flatnonzero(env.core.needs_decision())}
+        assert not any(a.startswith("mgr_") for a in obs)
+        obs, rewards, term, trunc, _ = env.step({w: int(rng.choice(np.flatnonzero(o["action_mask"])))
+                                                 for w, o in obs.items()})
+        total += [rewards[w] for w in env.workers]
+        env_steps += 1
+        if term["__all__"] or trunc["__all__"]:
+            break
+    assert env.warehouse_steps >= env_steps
+    # Per-step rewards summed over skipped steps: every worker gets one reward per warehouse step.
+    c = env.warehouse
+    lo, hi = c.step_penalty * env.warehouse_steps, c.pick_reward * env.warehouse_steps + c.order_reward * c.num_orders
+    assert np.all(total >= lo - 1e-9) and np.all(total <= hi + 1e-9)
+
+
+def test_manager_rewards_are_the_sum_of_worker_rewards_or_the_workers_own():
+    for mode in ("sum", "worker"):
+        env = make_env("hsnac", manager_reward=mode)
+        rng = np.random.default_rng(2)
+        obs, _ = env.reset(seed=5)
+        for _ in range(30):
+            obs, rewards, term, trunc, _ = env.step({a: int(rng.choice(np.flatnonzero(o["action_mask"])))
+                                                     for a, o in obs.items()})
+            if rewards:
+                worker = np.array([rewards[w] for w in env.workers])
+                mgr = np.array([rewards[m] for m in env.managers])
+                expected = np.full_like(worker, worker.sum()) if mode == "sum" else worker
+                assert np.allclose(mgr, expected)
+            if term["__all__"] or trunc["__all__"]:
+                break
+
+
+# ---------------------------------------------------------- sectors / fallback
+def test_sector_assignment_constrains_the_worker_mask_exactly():
+    env = make_env("hsnac")
+    rng = np.random.default_rng(4)
+    obs, _ = env.reset(seed=1)
+    checked = 0
+    for _ in range(40):
+        if not obs or not next(iter(obs)).startswith("mgr_"):
+            break
+        legal = env.legal_masks()
+        sector_mask = {m: o["action_mask"] for m, o in obs.items()}
+        for m, sm in sector_mask.items():
+            i = env.managers.index(m)
+            holds = {int(env.features.sector[j]) for j in np.flatnonzero(legal[i])}
+            assert set(np.flatnonzero(sm)) == holds  # mask_manager: sectors holding a legal target
+        sectors = {m: int(rng.choice(np.flatnonzero(sm))) for m, sm in sector_mask.items()}
+        obs, _, term, trunc, infos = env.step(sectors)
+        for w, o in obs.items():
+            i = env.workers.index(w)
+            expected = legal[i] & (env.features.sector[: legal[i].size] == sectors["mgr_" + w])
+            assert np.array_equal(o["action_mask"].astype(bool), expected)
+            assert not infos[w]["sector_fallback"]
+            checked += 1
+        obs, _, term, trunc, _ = env.step({w: int(rng.choice(np.flatnonzero(o["action_mask"])))
+                                           for w, o in obs.items()})
+        if term["__all__"] or trunc["__all__"]:
+            break
+    assert checked > 20
+
+
+def test_empty_sector_falls_back_to_the_whole_warehouse_mask():
+    env = make_env("hsnac", mask_manager=False)
+    obs, _ = env.reset(seed=0)
+    assert all(o["action_mask"].all() for o in obs.values())  # unmasked manager
+    legal = env.legal_masks()
+    sectors = {}
+    for m in obs:
+        i = env.managers.index(m)
+        empty = [s for s in range(env.S) if not (legal[i] & (env.features.sector[: legal[i].size] == s)).any()]
+        assert empty, "test needs a worker with an empty sector"
+        sectors[m] = empty[0]
+    obs, _, _, _, infos = env.step(sectors)
+    for w, o in obs.items():
+        i = env.workers.index(w)
+        assert infos[w]["sector_fallback"]
+        assert np.array_equal(o["action_mask"].astype(bool), legal[i])
+    assert env.fallbacks == len(obs)
+    env.step({w: int(np.flatnonzero(o["action_mask"])[0]) for w, o in obs.items()})  # legal under enforce_masks
+
+
+# ------------------------------------------------------------------ modules
+@pytest.mark.parametrize("batch", [1, 5])
+def test_module_shapes_and_inference_only_builds(batch):
+    env = make_env("hsnac")
+    full = build_modules(env)
+    actor_only = build_modules(env, inference_only=True)
+    obs, _ = env.reset(seed=0)
+    mgr_obs = [obs[m] for m in list(obs)[:batch]]
+    sectors = {m: int(np.flatnonzero(o["action_mask"])[0]) for m, o in obs.items()}
+    wobs, _, _, _, _ = env.step(sectors)
+    for mid, rows in (("manager", mgr_obs), ("agv", [wobs[a] for a in wobs if module_of(a) == "agv"][:batch]),
+                      ("picker", [wobs[a] for a in wobs if module_of(a) == "picker"][:batch])):
+        b = to_batch(rows)
+        n = len(rows)
+        logits = full[mid].forward_inference({Columns.OBS: b})[Columns.ACTION_DIST_INPUTS]
+        assert logits.shape == (n, env.action_spaces[next(a for a in env.possible_agents if module_of(a) == mid)].n)
+        assert full[mid].compute_values({Columns.OBS: b}).shape == (n,)
+        assert not hasattr(actor_only[mid], "critic") and hasattr(full[mid], "critic")
+        actor_only[mid].set_state(full[mid].get_state(inference_only=True))
+        same = actor_only[mid].forward_inference({Columns.OBS: b})[Columns.ACTION_DIST_INPUTS]
+        assert torch.equal(logits, same)
+
+
+def test_manager_selects_the_head_of_the_named_worker():
+    env = make_env("hsnac")
+    manager = build_modules(env)["manager"]
+    obs, _ = env.reset(seed=0)
+    o = next(iter(obs.values()))
+    W, S = env.core.W, env.S
+    g = torch.from_numpy(np.repeat(o["observations"][None], W, 0))
+    onehot = torch.eye(W)
+    mask = torch.ones(W, S, dtype=torch.int8)
+    logits = manager.forward_inference({Columns.OBS: {"observations": g, "worker": onehot, "action_mask": mask}})
+    heads = manager.pi(manager.trunk(g)).reshape(W, W, S)
+    assert torch.allclose(logits[Columns.ACTION_DIST_INPUTS], heads[torch.arange(W), torch.arange(W)])
+    values = manager.compute_values({Columns.OBS: {"observations": g, "worker": onehot, "action_mask": mask}})
+    assert torch.allclose(values, manager.critic(manager.trunk(g))[torch.arange(W), torch.arange(W)])
+    # the worker MLPs are the thesis's 2 x 64 and the manager's trunk 3 x 128
+    assert [m.out_features for m in manager.trunk if isinstance(m, torch.nn.Linear)] == [128, 128, 128]
+    agv = build_modules(env)["agv"]
+    assert [m.out_features for m in agv.actor_encoder if isinstance(m, torch.nn.Linear)] == [64, 64]
+
+
+def test_distance_bias_prefers_near_targets_when_its_weight_is_negative():
+    env = make_env("snac", distance_bias_init=-50.0)
+    agv = build_modules(env)["agv"]
+    with torch.no_grad():
+        agv.pi.weight.zero_()
+        agv.pi.bias.zero_()
+    obs, _ = env.reset(seed=0)
+    o = obs["agv_0"]
+    logits = agv.forward_inference({Columns.OBS: to_batch([o])})[Columns.ACTION_DIST_INPUTS][0]
+    legal = np.flatnonzero(o["action_mask"])
+    d = o["distance"][legal]
+    assert int(logits.argmax()) == int(legal[np.argmin(d)])
