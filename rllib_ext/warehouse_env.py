@@ -181,6 +181,8 @@ class WarehouseMultiAgentEnv(MultiAgentEnv):
         self.sectors = np.full(W, -1, dtype=np.int64)
         self.pending: np.ndarray = np.zeros(0, dtype=np.int64)
         self.phase = "manager"
+        self.total_warehouse_steps = 0
+        """Warehouse steps simulated by this env since it was built (throughput accounting)."""
 
     # ------------------------------------------------------------------ api
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -225,10 +227,12 @@ class WarehouseMultiAgentEnv(MultiAgentEnv):
             targets[i] = int(action_dict[self.workers[i]])
         rewards = core.step(targets).astype(np.float64)
         self.warehouse_steps += 1
+        self.total_warehouse_steps += 1
         # Skip warehouse steps in which nobody has to decide (macro-actions in flight).
         while not core.done and not core.needs_decision().any():
             rewards += core.step(np.full(core.W, -1, dtype=np.int64))
             self.warehouse_steps += 1
+            self.total_warehouse_steps += 1
         out_rewards = {w: float(rewards[i]) for i, w in enumerate(self.workers)}
         if self.hierarchical:
             total = float(rewards.sum())

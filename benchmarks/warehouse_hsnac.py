@@ -1,0 +1,205 @@
+"""HSNAC vs SNAC vs FM/PDM on the warehouse (thesis 4.6), and sampling throughput through RLlib.
+
+Three modes:
+
+``report RUN_DIR [RUN_DIR ...]``
+    Reads each ``coopmarl train`` trial's ``result.json`` (HSNAC and SNAC runs),
+    draws the learning curves (picker pick rate per iteration against warehouse
+    steps sampled and wall time, FM and PDM as horizontal lines measured in this
+    run on the evaluation seeds) and evaluates each run's latest checkpoint
+    beside FM and PDM on the same seeds (greedy and sampled actions), printing a
+    Markdown table of the Table 4.1 columns.
+
+``throughput --config CONFIG.yaml``
+    At that preset: the simulator's raw speed (``WarehouseCore.step`` driven by
+    FM, and the HSNAC/SNAC env with random masked actions, no RLlib) and
+    sampling through RLlib's EnvRunner (the config's modules, random init),
+    in warehouse steps/s and RLlib env steps/s, all in one process.
+
+The training runs themselves are plain ``coopmarl train`` calls (see
+docs/results/warehouse.md for the exact commands).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+TABLE = ("agv_distance_m", "agv_idle_s", "agv_pick_rate", "picker_distance_m", "picker_idle_s", "picker_pick_rate")
+
+
+def trial_dir(run: Path) -> Path:
+    """The trial directory (with result.json) of a ``coopmarl train`` experiment directory or trial dir."""
+    run = Path(run)
+    if (run / "result.json").is_file():
+        return run
+    found = sorted(run.glob("*/result.json"))
+    if not found:
+        raise SystemExit(f"{run}: no result.json under it")
+    return found[0].parent
+
+
+def read_curve(trial: Path) -> dict[str, np.ndarray]:
+    rows = [json.loads(line) for line in (trial / "result.json").read_text().splitlines() if line.strip()]
+    ws = np.cumsum([r["env_runners"].get("warehouse_steps_sampled", 0.0) for r in rows])
+    return {
+        "iteration": np.array([r["training_iteration"] for r in rows]),
+        "time_s": np.array([r["time_total_s"] for r in rows]),
+        "warehouse_steps": ws,
+        "env_steps": np.array([r["env_runners"].get("num_env_steps_sampled_lifetime", 0.0) for r in rows]),
+        "picker_pick_rate": np.array([r["env_runners"].get("picker_pick_rate", np.nan) for r in rows]),
+    }
+
+
+def ci95(block: dict) -> str:
+    return f"{block['mean']:.2f} ± {1.96 * block['std'] / max(np.sqrt(block['n']), 1):.2f}"
+
+
+def cmd_report(args) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    import rllib_ext.training  # noqa: F401
+    from envs.common.stats import episode_seeds, summarise
+    from envs.warehouse import run_baseline
+    from rllib_ext.evaluate import load_experiment
+    from rllib_ext.warehouse_training import evaluate_warehouse
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    runs = []
+    for run in args.runs:
+        trial = trial_dir(Path(run))
+        ckpts = sorted(trial.glob("checkpoint_*"), key=lambda p: p.name)
+        runs.append((trial, read_curve(trial), ckpts[-1] if ckpts else None))
+    experiment = load_experiment(runs[0][2])
+    config = experiment.env.config
+    seeds = episode_seeds(args.seed, args.episodes)
+    base = {h: summarise(run_baseline(config, h, seeds)) for h in ("pdm", "fm")}
+
+    fig = Figure(figsize=(12, 4.5), dpi=110)
+    FigureCanvasAgg(fig)
+    axes = [fig.add_subplot(1, 2, k + 1) for k in range(2)]
+    rows = []
+    for trial, curve, ckpt in runs:
+        exp = load_experiment(ckpt)
+        name = exp.sections["model"].hierarchy.upper()
+        k = max(1, args.smooth)
+        smooth = np.convolve(curve["picker_pick_rate"], np.ones(k) / k, mode="valid")
+        for ax, x in zip(axes, (curve["warehouse_steps"], curve["time_s"] / 60.0)):
+            ax.plot(x, curve["picker_pick_rate"], alpha=0.25)
+            ax.plot(x[k - 1:], smooth, label=f"{name} ({k}-iter mean)", color=ax.lines[-1].get_color())
+        for explore in (False, True):
+            res = evaluate_warehouse(ckpt, exp, args.episodes, args.seed, explore=explore,
+                                     plot=str(out / f"similarity_{name.lower()}_{args.tag}.png"))
+            rows.append((f"{name} ({'sampled' if explore else 'greedy'}, iter {curve['iteration'][-1]})",
+                         res["metrics"], res["picker_similarity"]))
+    for ax, xlabel in zip(axes, ("warehouse steps sampled", "training wall time (min)")):
+        for h, style in (("pdm", "--"), ("fm", ":")):
+            ax.axhline(base[h]["picker_pick_rate"]["mean"], linestyle=style, color="k", label=h.upper())
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("picker pick rate (order-lines / h)")
+        ax.legend(fontsize=8)
+    fig.suptitle(f"{args.tag}: picker pick rate per training iteration (sampled actions)")
+    fig.tight_layout()
+    fig.savefig(out / f"curves_{args.tag}.png")
+
+    print(f"| | {' | '.join(TABLE)} | completed |")
+    print("|---" * (len(TABLE) + 2) + "|")
+    for name, metrics, _ in rows + [(h.upper(), base[h], None) for h in ("pdm", "fm")]:
+        print(f"| {name} | " + " | ".join(ci95(metrics[m]) for m in TABLE) + f" | {metrics['completed']['mean']:.2f} |")
+    pdm = base["pdm"]["picker_pick_rate"]["mean"]
+    fm = base["fm"]["picker_pick_rate"]["mean"]
+    for name, metrics, sim in rows:
+        rate = metrics["picker_pick_rate"]["mean"]
+        print(f"{name}: picker pick rate {rate / pdm - 1:+.1%} vs PDM, {rate / fm - 1:+.1%} vs FM; "
+              f"mean off-diagonal picker similarity {sim}")
+    print(f"curves: {out / f'curves_{args.tag}.png'}")
+
+
+def cmd_throughput(args) -> None:
+    import rllib_ext.training as tr
+    from envs.warehouse import WarehouseCore, make_policy
+    from rllib_ext.experiment import load_experiment
+    from rllib_ext.warehouse_env import WarehouseMultiAgentEnv
+
+    experiment = load_experiment(args.config)
+    config = experiment.env.config
+    model = experiment.sections["model"]
+    results = {}
+
+    # 1. Raw simulator: FM deciding + core.step.
+    core, fm = WarehouseCore(config), make_policy("fm")
+    steps, t0, seed = 0, time.perf_counter(), 0
+    while time.perf_counter() - t0 < args.seconds:
+        core.reset(seed)
+        fm.reset(core)
+        while not core.done and time.perf_counter() - t0 < args.seconds:
+            core.step(fm(core))
+            steps += 1
+        seed += 1
+    results["core_fm_steps_per_s"] = steps / (time.perf_counter() - t0)
+
+    # 2. The RLlib-facing env alone, random masked actions.
+    env = WarehouseMultiAgentEnv(warehouse=config, model=model)
+    rng = np.random.default_rng(0)
+    env_steps, t0 = 0, time.perf_counter()
+    obs, _ = env.reset(seed=0)
+    while time.perf_counter() - t0 < args.seconds:
+        obs, _, term, trunc, _ = env.step({a: int(rng.choice(np.flatnonzero(o["action_mask"]))) for a, o in obs.items()})
+        env_steps += 1
+        if term["__all__"] or trunc["__all__"]:
+            obs, _ = env.reset()
+    dt = time.perf_counter() - t0
+    results["env_random_env_steps_per_s"] = env_steps / dt
+    results["env_random_warehouse_steps_per_s"] = env.total_warehouse_steps / dt
+
+    # 3. Through RLlib's local EnvRunner (module inference + connectors + episodes).
+    algo = tr.build_algorithm_config(experiment).build_algo()
+    try:
+        runner = algo.env_runner_group.local_env_runner
+        inner = runner.env.unwrapped
+        runner.sample(num_timesteps=200, random_actions=False)  # warm-up
+        w0, t0, sampled = inner.total_warehouse_steps, time.perf_counter(), 0
+        while time.perf_counter() - t0 < args.seconds:
+            episodes = runner.sample(num_timesteps=500, random_actions=False)
+            sampled += sum(e.env_steps() for e in episodes)
+        dt = time.perf_counter() - t0
+        results["rllib_env_steps_per_s"] = sampled / dt
+        results["rllib_warehouse_steps_per_s"] = (inner.total_warehouse_steps - w0) / dt
+        t0 = time.perf_counter()
+        algo.train()
+        results["one_iteration_s"] = time.perf_counter() - t0
+        results["train_batch_size"] = experiment.sections["algorithm"].train_batch_size
+    finally:
+        algo.stop()
+    results["rllib_vs_core_warehouse_steps"] = results["rllib_warehouse_steps_per_s"] / results["core_fm_steps_per_s"]
+    results["config"] = str(args.config)
+    print(json.dumps(results, indent=2))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="mode", required=True)
+    p = sub.add_parser("report")
+    p.add_argument("runs", nargs="+", help="coopmarl train experiment (or trial) directories")
+    p.add_argument("--episodes", type=int, default=20)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--smooth", type=int, default=5)
+    p.add_argument("--tag", default="small")
+    p.add_argument("--out", default="docs/results/warehouse")
+    p.set_defaults(func=cmd_report)
+    p = sub.add_parser("throughput")
+    p.add_argument("--config", default="tune_configs/warehouse/hsnac_thesis.yaml")
+    p.add_argument("--seconds", type=float, default=20.0)
+    p.set_defaults(func=cmd_throughput)
+    args = parser.parse_args()
+    args.func(args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,52 @@
+# HSNAC (thesis 4.5.2) at the thesis preset (tune_configs/warehouse/thesis.yaml, Table 4.1):
+# 22 aisles x 2 faces x 29 bays = 1276 item locations in 22 sectors, 16 AGVs, 8 pickers, 80 orders of ~5 lines.
+# A manager assigns each worker that needs a target a sector; the worker picks a masked target in it.
+# Sections: env (envs.warehouse.WarehouseConfig), model (rllib_ext.warehouse_config.WarehouseModelSection),
+# algorithm / training / tune (rllib_ext.training).
+env:
+  name: warehouse
+  config:
+    aisles: 22
+    bays_per_side: 29
+    cross_aisles: 4
+    bay_width_m: 0.4
+    aisle_width_m: 1.0
+    rack_depth_m: 0.5
+    cross_aisle_width_m: 1.0
+    packing_stations: 4
+    idle_spots: 4
+    num_sectors: 22
+    num_agvs: 16
+    num_pickers: 8
+    speed_mps: 1.66
+    step_seconds: 5.0
+    num_orders: 80
+    mean_order_lines: 5.0
+    max_order_lines: 12
+    pick_seconds: 15.0
+    delivery_seconds: 5.0
+    time_limit_s: 7200.0
+model:
+  hierarchy: hsnac
+  manager_hidden: [128, 128, 128]
+  worker_hidden: [64, 64]
+  critic_hidden: [64, 64]
+  mask_manager: true
+  manager_reward: sum
+  distance_bias: true
+algorithm:
+  name: a2c
+  gamma: 0.99
+  gae_lambda: 0.95
+  actor_lr: 3.0e-4
+  critic_lr: 1.0e-3
+  entropy_coeff: 0.01
+  grad_clip: 1.0
+  train_batch_size: 4000
+training:
+  iterations: 500
+  seed: 0
+  num_env_runners: 0
+  checkpoint_every: 10
+  keep_checkpoints: 2
+  checkpoint_metric: env_runners/picker_pick_rate
