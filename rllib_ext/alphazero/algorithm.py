@@ -1,0 +1,243 @@
+"""AlphaZero with Ranked Reward as an RLlib Algorithm (thesis 3.1.2, Table 3.1).
+
+One training iteration (:meth:`AlphaZero.training_step`):
+
+1. every self-play EnvRunner (the local one when ``num_env_runners: 0``) plays
+   its share of ``episodes_per_iteration`` games with MCTS guided by its copy
+   of the network and ranks each game's reward against the Ranked-Reward
+   buffer sent with the call (:mod:`rllib_ext.alphazero.env_runner`);
+2. the Algorithm adds the games' rewards to its buffer (in runner order) and
+   keeps the last ``sample_window`` iterations of samples;
+3. the LearnerGroup trains the network on them for ``num_epochs`` passes of
+   minibatches of ``batch_size`` with the loss of eq. 3.3
+   (:mod:`rllib_ext.alphazero.learner`);
+4. the new weights are broadcast to every EnvRunner (``sync_weights``).
+
+Like :class:`rllib_ext.algorithms.CoopPPO`, the Algorithm accepts the coopmarl
+Tune param space and rebuilds its config inside the trial. A checkpoint
+carries ``coopmarl_experiment.json`` and ``alphazero_state.json`` (the
+Ranked-Reward buffer, which ``coopmarl evaluate`` uses to value terminal
+states in its search) next to RLlib's own files.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from ray.rllib.algorithms.algorithm import Algorithm
+from ray.rllib.algorithms.algorithm_config import AlgorithmConfig
+from ray.rllib.core import DEFAULT_MODULE_ID
+from ray.rllib.core.rl_module.rl_module import RLModuleSpec
+from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
+from ray.rllib.utils.metrics import (
+    ENV_RUNNER_RESULTS, ENV_RUNNER_SAMPLING_TIMER, LEARNER_RESULTS, LEARNER_UPDATE_TIMER,
+    NUM_ENV_STEPS_SAMPLED_LIFETIME, SYNCH_WORKER_WEIGHTS_TIMER, TIMERS,
+)
+
+from envs.common.config import ConfigError
+from rllib_ext.algorithms import _write_experiment
+from rllib_ext.alphazero.config import AlphaZeroSection
+from rllib_ext.alphazero.env_runner import SelfPlayEnvRunner
+from rllib_ext.alphazero.learner import AlphaZeroTorchLearner
+from rllib_ext.alphazero.network import PolicyValueModule
+from rllib_ext.alphazero.ranked_reward import RankedReward
+
+ENV_NAME = "coopmarl_binpack"
+STATE_FILE = "alphazero_state.json"
+SAMPLE_KEYS = ("obs", "action_mask", "mcts_policy", "ranked_reward")
+
+
+class AlphaZeroConfig(AlgorithmConfig):
+    """AlgorithmConfig carrying the ``alphazero`` section (read by the runners) and the coopmarl experiment."""
+
+    def __init__(self, algo_class=None):
+        super().__init__(algo_class=algo_class or AlphaZero)
+        self.alphazero = AlphaZeroSection()
+        self.coopmarl_experiment: dict[str, Any] = {}
+        self.env_runner_cls = SelfPlayEnvRunner
+        self.lr = self.alphazero.lr
+        self.num_epochs = self.alphazero.num_epochs
+        self.minibatch_size = self.alphazero.batch_size
+        self.shuffle_batch_per_epoch = True
+
+    def get_default_learner_class(self):
+        return AlphaZeroTorchLearner
+
+    def get_default_rl_module_spec(self):
+        return RLModuleSpec(module_class=PolicyValueModule)
+
+
+def episodes_for_runner(total: int, num_remote: int, worker_index: int) -> int:
+    """This runner's share of ``total`` episodes (all of them on the local runner when none is remote)."""
+    if num_remote <= 0:
+        return total
+    base, extra = divmod(total, num_remote)
+    return base + (1 if worker_index - 1 < extra else 0)
+
+
+class AlphaZero(Algorithm):
+    """Self-play with Ranked Reward: EnvRunners search, the Learner fits (v - z)^2 - pi_hat^T log pi."""
+
+    def __init__(self, config=None, env=None, **kwargs):
+        from rllib_ext.training import resolve_trial_config
+
+        super().__init__(config=resolve_trial_config(config), env=env, **kwargs)
+
+    @classmethod
+    def default_resource_request(cls, config):
+        from rllib_ext.training import resolve_trial_config
+
+        return super().default_resource_request(resolve_trial_config(config))
+
+    @classmethod
+    def get_default_config(cls) -> AlphaZeroConfig:
+        return AlphaZeroConfig()
+
+    def setup(self, config) -> None:
+        super().setup(config)
+        section: AlphaZeroSection = self.config.alphazero
+        self.ranked_reward = RankedReward(section.buffer_size, section.alpha, section.buffer_eviction)
+        self.sample_window: deque = deque(maxlen=section.sample_window)
+
+    def training_step(self) -> None:
+        section: AlphaZeroSection = self.config.alphazero
+        greedy = self.iteration >= section.greedy_after
+        buffer = list(self.ranked_reward.values)
+        total = section.episodes_per_iteration
+        num_remote = self.env_runner_group.num_healthy_remote_workers()
+
+        def self_play(runner, buffer=buffer, greedy=greedy, total=total, num_remote=num_remote):
+            n = episodes_for_runner(total, num_remote, runner.worker_index or 0)
+            return runner.self_play(n, buffer, greedy), runner.get_metrics()
+
+        with self.metrics.log_time((TIMERS, ENV_RUNNER_SAMPLING_TIMER)):
+            results = self.env_runner_group.foreach_env_runner(self_play, local_env_runner=num_remote <= 0)
+        if not results:
+            return
+        self.metrics.aggregate([metrics for _, metrics in results], key=ENV_RUNNER_RESULTS)
+        samples = [s for s, _ in results]
+        for s in samples:
+            for r in s["episode_rewards"]:
+                self.ranked_reward.add(r)
+        self.sample_window.append({k: np.concatenate([s[k] for s in samples]) for k in SAMPLE_KEYS})
+        train = {k: np.concatenate([w[k] for w in self.sample_window]) for k in SAMPLE_KEYS}
+        num_samples = len(train["ranked_reward"])
+        self.metrics.log_dict({
+            "ranked_reward_threshold": float(self.ranked_reward.threshold),
+            "ranked_reward_buffer_size": len(self.ranked_reward),
+            "ranked_reward_positive_fraction": float(np.mean(np.concatenate([s["ranked_reward"] for s in samples]) > 0)),
+            "num_training_samples": num_samples,
+            "greedy_self_play": float(greedy),
+        }, key="alphazero", window=1)
+        if num_samples == 0:
+            return
+
+        with self.metrics.log_time((TIMERS, LEARNER_UPDATE_TIMER)):
+            batch = MultiAgentBatch({DEFAULT_MODULE_ID: SampleBatch(train)}, env_steps=num_samples)
+            learner_results = self.learner_group.update(
+                batch=batch,
+                timesteps={NUM_ENV_STEPS_SAMPLED_LIFETIME: self.metrics.peek(
+                    (ENV_RUNNER_RESULTS, NUM_ENV_STEPS_SAMPLED_LIFETIME), default=0)},
+                num_epochs=self.config.num_epochs,
+                minibatch_size=min(self.config.minibatch_size, num_samples),
+                shuffle_batch_per_epoch=True,
+            )
+        self.metrics.aggregate(learner_results, key=LEARNER_RESULTS)
+
+        with self.metrics.log_time((TIMERS, SYNCH_WORKER_WEIGHTS_TIMER)):
+            self.env_runner_group.sync_weights(from_worker_or_learner_group=self.learner_group, inference_only=True)
+
+    # ------------------------------------------------------------ checkpoints
+    def save_checkpoint(self, checkpoint_dir):
+        result = super().save_checkpoint(checkpoint_dir)
+        _write_experiment(checkpoint_dir, getattr(self.config, "coopmarl_experiment", None))
+        rr = self.ranked_reward
+        state = {"ranked_reward": {"values": rr.values, "size": rr.size, "alpha": rr.alpha, "eviction": rr.eviction},
+                 "iteration": self.iteration}
+        Path(checkpoint_dir, STATE_FILE).write_text(json.dumps(state))
+        return result
+
+    def load_checkpoint(self, checkpoint_dir) -> None:
+        super().load_checkpoint(checkpoint_dir)
+        self.ranked_reward = load_ranked_reward(checkpoint_dir, self.config.alphazero)
+
+
+def load_ranked_reward(checkpoint_dir, section: AlphaZeroSection) -> RankedReward:
+    """The Ranked-Reward buffer saved in a checkpoint (an empty one if the file is absent)."""
+    path = Path(checkpoint_dir, STATE_FILE)
+    if not path.is_file():
+        return RankedReward(section.buffer_size, section.alpha, section.buffer_eviction)
+    try:
+        saved = json.loads(path.read_text())["ranked_reward"]
+        return RankedReward(saved["size"], saved["alpha"], saved["eviction"], saved["values"])
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as err:
+        raise ConfigError(f"{path}: corrupt AlphaZero state ({type(err).__name__}: {err})") from None
+
+
+# ------------------------------------------------------------ coopmarl glue
+def env_creator(env_config):
+    from envs.binpack.gym_env import BinPackEnv
+    from rllib_ext.alphazero.env_runner import binpack_config
+
+    return BinPackEnv(binpack_config(env_config))
+
+
+def build_binpack_config(experiment) -> AlphaZeroConfig:
+    """AlphaZeroConfig for a ``binpack`` experiment (``algorithm.name: alphazero``)."""
+    from ray.tune.registry import register_env
+
+    from envs.common.config import to_mapping
+    from rllib_ext import training as tr
+
+    algo, _, training = tr.sections(experiment)
+    if not isinstance(algo, AlphaZeroSection):
+        raise ConfigError(f"algorithm.name: {getattr(algo, 'name', algo)!r} cannot train binpack; use 'alphazero'")
+    if "model" in experiment.raw:
+        raise ConfigError("model: not used by algorithm alphazero; set the network with algorithm.channels, "
+                          "algorithm.blocks_per_stage and algorithm.hidden")
+    known = ("env_runners/mean_reward", "env_runners/optimality_ratio", "env_runners/utilisation")
+    if training.checkpoint_metric.startswith("env_runners/") and training.checkpoint_metric not in known:
+        raise ConfigError(f"training.checkpoint_metric: {training.checkpoint_metric!r} is not reported by binpack "
+                          f"self-play; use one of {list(known)}")
+    tune_raw = experiment.raw.get("tune") or {}
+    tune_metric = tune_raw.get("metric") if isinstance(tune_raw, dict) else None
+    if tune_metric is not None and tune_metric.startswith("env_runners/") and tune_metric not in known:
+        raise ConfigError(f"tune.metric: {tune_metric!r} is not reported by binpack self-play; use one of {list(known)}")
+    register_env(ENV_NAME, env_creator)
+    config = (
+        AlphaZeroConfig()
+        .environment(ENV_NAME, env_config=to_mapping(experiment.env.config))
+        .framework("torch")
+        .env_runners(num_env_runners=training.num_env_runners, num_envs_per_env_runner=1,
+                     env_runner_cls=SelfPlayEnvRunner)
+        .resources(num_cpus_for_main_process=training.num_cpus_for_main_process)
+        .learners(num_learners=0)
+        .rl_module(rl_module_spec=RLModuleSpec(module_class=PolicyValueModule, model_config={
+            "channels": list(algo.channels), "blocks_per_stage": algo.blocks_per_stage, "hidden": algo.hidden}))
+        .training(lr=algo.lr, num_epochs=algo.num_epochs, minibatch_size=algo.batch_size,
+                  shuffle_batch_per_epoch=True)
+        .debugging(seed=training.seed)
+    )
+    config.alphazero = algo
+    return config
+
+
+def register() -> None:
+    """``binpack`` builder, ``ALGORITHMS["alphazero"]`` and the ``binpack`` evaluator."""
+    from rllib_ext import training as tr
+    from rllib_ext.algorithms import ALGORITHMS
+    from rllib_ext.evaluate import register_evaluator
+
+    tr.register_builder("binpack", build_binpack_config)
+    ALGORITHMS["alphazero"] = (AlphaZero, AlphaZeroConfig)
+
+    def evaluate_binpack(*args, **kwargs):
+        from rllib_ext.alphazero.evaluate import evaluate_binpack as fn
+
+        return fn(*args, **kwargs)
+
+    register_evaluator("binpack", evaluate_binpack)

@@ -1,0 +1,90 @@
+"""The ``algorithm`` section for ``name: alphazero`` (defaults: thesis Table 3.1 and the authors' code).
+
+Registered on import with :func:`rllib_ext.training.register_algorithm_section`;
+no Ray or torch here, so validating a YAML file stays fast.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal, Optional
+
+from envs.common.config import require
+
+
+@dataclass(frozen=True)
+class AlphaZeroSection:
+    """AlphaZero / Expert Iteration with Ranked Reward (thesis 3.1.2) on bin packing."""
+
+    name: Literal["alphazero"] = "alphazero"
+    """Selects this algorithm (``rllib_ext.alphazero.algorithm.AlphaZero``)."""
+    num_simulations: int = 200
+    """MCTS simulations per move in self-play (Table 3.1: 200)."""
+    eval_simulations: Optional[int] = None
+    """Simulations per move in ``coopmarl evaluate``; default ``num_simulations``."""
+    c_puct: float = 1.0
+    """PUCT exploration constant: ``Q + c_puct P sqrt(N) / (1 + n)`` (authors' code: 1)."""
+    first_play_value: float = 0.0
+    """Q assumed for an unvisited child, on the value scale [-1, 1] (authors' code: 0)."""
+    dedupe_items: bool = True
+    """Search only one of several identical (height, duration) items (same packings, smaller tree)."""
+    reuse_tree: bool = True
+    """Keep the chosen child's subtree as the next move's root."""
+    buffer_size: int = 100
+    """Ranked-Reward buffer length (Table 3.1: 100)."""
+    alpha: float = 0.75
+    """Ranked-Reward percentile as a fraction (Table 3.1: 75th percentile)."""
+    buffer_eviction: Literal["smallest", "oldest"] = "smallest"
+    """Which reward a full buffer drops: ``smallest`` (authors' code) or ``oldest`` (thesis text)."""
+    episodes_per_iteration: int = 20
+    """Self-play episodes per training iteration, split over the EnvRunners (Table 3.1: 20)."""
+    greedy_after: int = 50
+    """From this iteration on (0-based) self-play plays the most visited move; before it, a move
+    sampled in proportion to the visit counts (authors' code: 50)."""
+    sample_window: int = 1
+    """Train on the samples of the last this-many iterations (1: only the current iteration's)."""
+    lr: float = 1e-3
+    """Adam learning rate (Table 3.1: 1e-3)."""
+    batch_size: int = 64
+    """Minibatch size of the network update (Table 3.1: 64)."""
+    num_epochs: int = 10
+    """Passes over the training samples per iteration (authors' code: 10)."""
+    channels: tuple[int, ...] = (16, 32, 32)
+    """Channels of the IMPALA-style ResNet stages (authors' code: 16/32/32)."""
+    blocks_per_stage: int = 2
+    """Residual blocks after each stage's conv + max-pool (IMPALA: 2)."""
+    hidden: int = 256
+    """Width of the fully connected layer before the policy and value heads (authors' code: 256)."""
+
+    def __post_init__(self) -> None:
+        require(self.num_simulations >= 1, "num_simulations", self.num_simulations, "must be >= 1")
+        if self.eval_simulations is not None:
+            require(self.eval_simulations >= 1, "eval_simulations", self.eval_simulations, "must be >= 1")
+        require(self.c_puct > 0, "c_puct", self.c_puct, "must be > 0")
+        require(-1.0 <= self.first_play_value <= 1.0, "first_play_value", self.first_play_value,
+                "must be in [-1, 1] (the value scale)")
+        require(self.buffer_size >= 1, "buffer_size", self.buffer_size, "must be >= 1")
+        require(0.0 < self.alpha <= 1.0, "alpha", self.alpha, "must be in (0, 1] (0.75 = 75th percentile)")
+        require(self.episodes_per_iteration >= 1, "episodes_per_iteration", self.episodes_per_iteration, "must be >= 1")
+        require(self.greedy_after >= 0, "greedy_after", self.greedy_after, "must be >= 0")
+        require(self.sample_window >= 1, "sample_window", self.sample_window, "must be >= 1")
+        require(self.lr > 0, "lr", self.lr, "must be > 0")
+        require(self.batch_size >= 1, "batch_size", self.batch_size, "must be >= 1")
+        require(self.num_epochs >= 1, "num_epochs", self.num_epochs, "must be >= 1")
+        require(len(self.channels) >= 1 and all(c >= 1 for c in self.channels), "channels", self.channels,
+                "must be a non-empty list of channel counts >= 1")
+        require(self.blocks_per_stage >= 0, "blocks_per_stage", self.blocks_per_stage, "must be >= 0")
+        require(self.hidden >= 1, "hidden", self.hidden, "must be >= 1")
+
+    @property
+    def simulations_for_evaluation(self) -> int:
+        return self.eval_simulations if self.eval_simulations is not None else self.num_simulations
+
+
+def _register() -> None:
+    from rllib_ext import training
+
+    training.register_algorithm_section("alphazero", AlphaZeroSection)
+
+
+_register()

@@ -1,0 +1,103 @@
+"""The policy-value network f_theta(s) = (pi, v) of thesis 3.1.2 and its RLModule.
+
+:class:`PolicyValueNet` is a plain ``nn.Module`` with a flat signature,
+``forward(observations, action_mask) -> (logits, value)``, so it can be
+scripted or traced on its own (``coopmarl export``):
+
+* trunk: an IMPALA-style ResNet (the authors' code): per stage a 3x3 conv,
+  a 3x3 max-pool with stride 2, then ``blocks_per_stage`` residual blocks
+  ``x + conv(relu(conv(relu(x))))``; then ReLU, flatten, FC ``hidden`` + ReLU;
+* policy head: linear -> ``A`` logits, then ``+ log(mask)`` clamped at
+  ``MASK_LOGIT``, so an illegal action's softmax probability underflows to
+  exactly 0;
+* value head: linear -> tanh, v in [-1, 1] (the Ranked-Reward scale of z).
+
+Shapes: ``observations [B, N + 1, C', D']`` (the bin plane and one plane per
+item, :meth:`envs.binpack.BinPackCore.observation`), ``action_mask [B, A]``
+(0/1), ``logits [B, A]``, ``value [B]``.
+
+:class:`PolicyValueModule` wraps it for RLlib: it reads ``batch["obs"]`` and
+``batch["action_mask"]`` and returns ``action_dist_inputs`` (masked logits) and
+``vf_preds``. The EnvRunners and the Learner hold the same module; there is no
+learner-only part.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+from ray.rllib.core.columns import Columns
+from ray.rllib.core.rl_module.torch import TorchRLModule
+from torch import nn
+
+#: Logit offset of an illegal action: exp(-1e9) is exactly 0 in float32.
+MASK_LOGIT = -1e9
+MASK_KEY = "action_mask"
+
+
+class ResidualBlock(nn.Module):
+    def __init__(self, channels: int):
+        super().__init__()
+        self.conv0 = nn.Conv2d(channels, channels, 3, padding=1)
+        self.conv1 = nn.Conv2d(channels, channels, 3, padding=1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x + self.conv1(torch.relu(self.conv0(torch.relu(x))))
+
+
+class PolicyValueNet(nn.Module):
+    """IMPALA-style ResNet trunk with a masked policy head and a tanh value head."""
+
+    def __init__(self, in_planes: int, height: int, width: int, num_actions: int,
+                 channels: tuple[int, ...] = (16, 32, 32), blocks_per_stage: int = 2, hidden: int = 256):
+        super().__init__()
+        stages: list[nn.Module] = []
+        c_in, h, w = in_planes, height, width
+        for c in channels:
+            stages += [nn.Conv2d(c_in, c, 3, padding=1), nn.MaxPool2d(3, stride=2, padding=1)]
+            stages += [ResidualBlock(c) for _ in range(blocks_per_stage)]
+            c_in, h, w = c, (h + 1) // 2, (w + 1) // 2
+        self.trunk = nn.Sequential(*stages)
+        self.fc = nn.Linear(c_in * h * w, hidden)
+        self.policy = nn.Linear(hidden, num_actions)
+        self.value = nn.Linear(hidden, 1)
+        self.num_actions = num_actions
+
+    def forward(self, observations: torch.Tensor, action_mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        x = torch.relu(self.trunk(observations)).flatten(1)
+        x = torch.relu(self.fc(x))
+        logits = self.policy(x) + torch.clamp(torch.log(action_mask), min=MASK_LOGIT)
+        value = torch.tanh(self.value(x)).squeeze(-1)
+        return logits, value
+
+
+def net_kwargs(observation_space, action_space, model_config: dict[str, Any]) -> dict[str, Any]:
+    """PolicyValueNet arguments from the env's spaces and the module's model_config."""
+    planes = observation_space["observations"] if hasattr(observation_space, "spaces") else observation_space
+    in_planes, height, width = planes.shape
+    return {
+        "in_planes": int(in_planes), "height": int(height), "width": int(width),
+        "num_actions": int(action_space.n),
+        "channels": tuple(model_config.get("channels", (16, 32, 32))),
+        "blocks_per_stage": int(model_config.get("blocks_per_stage", 2)),
+        "hidden": int(model_config.get("hidden", 256)),
+    }
+
+
+class PolicyValueModule(TorchRLModule):
+    """RLModule around :class:`PolicyValueNet` (attribute ``net``; export that attribute)."""
+
+    def setup(self) -> None:
+        self.net = PolicyValueNet(**net_kwargs(self.observation_space, self.action_space, self.model_config or {}))
+
+    def _forward(self, batch: dict[str, Any], **kwargs) -> dict[str, Any]:
+        logits, value = self.net(batch[Columns.OBS], batch[MASK_KEY])
+        return {Columns.ACTION_DIST_INPUTS: logits, Columns.VF_PREDS: value}
+
+    @torch.no_grad()
+    def predict(self, observations: np.ndarray, action_mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Priors ``[B, A]`` (softmax of the masked logits) and values ``[B]`` for numpy inputs."""
+        logits, value = self.net(torch.from_numpy(observations), torch.from_numpy(action_mask))
+        return torch.softmax(logits, -1).numpy(), value.numpy()
