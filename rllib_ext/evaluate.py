@@ -121,6 +121,10 @@ def evaluate(checkpoint: str | Path, episodes: int, seed: int, explore: bool = F
         from rllib_ext.warehouse_training import evaluate_warehouse
 
         register_evaluator("warehouse", evaluate_warehouse)
+    if "binpack" not in EVALUATORS:
+        from rllib_ext.alphazero import register as register_alphazero
+
+        register_alphazero()
     fn = EVALUATORS.get(experiment.env.name)
     if fn is None:
         raise ConfigError(f"{checkpoint}: no evaluator for env {experiment.env.name!r} yet")

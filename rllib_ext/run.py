@@ -188,7 +188,8 @@ def _summary_metrics(metrics: dict[str, Any]) -> dict[str, Any]:
     runners = metrics.get("env_runners", {}) or {}
     out = {"training_iteration": metrics.get("training_iteration")}
     for name in ("availability", "maintenance_frequency", "completed_operations", "episode_return_mean",
-                 "num_env_steps_sampled_lifetime", "picker_pick_rate", "agv_pick_rate"):
+                 "num_env_steps_sampled_lifetime", "picker_pick_rate", "agv_pick_rate",
+                 "mean_reward", "optimality_ratio", "utilisation"):
         if name in runners:
             out[name] = runners[name]
     return out

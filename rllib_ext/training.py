@@ -301,6 +301,10 @@ def _ensure_builders() -> None:
         from rllib_ext.warehouse_training import build_warehouse_config
 
         register_builder("warehouse", build_warehouse_config)
+    if "binpack" not in BUILDERS:  # AlphaZero with Ranked Reward (rllib_ext.alphazero)
+        from rllib_ext.alphazero import register as register_alphazero
+
+        register_alphazero()
 
 
 def build_maintenance_config(experiment: exp_mod.Experiment):
@@ -421,3 +425,7 @@ def check_resources(training: TrainingSection, available_cpus: float) -> None:
 
 def local_cpus() -> int:
     return os.cpu_count() or 1
+
+
+# algorithm.name: alphazero (a Ray/torch-free module; imported last because it imports this one)
+import rllib_ext.alphazero.config  # noqa: E402,F401
