@@ -15,6 +15,7 @@ import json
 import sys
 import time
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from envs.common.config import ConfigError
@@ -22,11 +23,7 @@ from envs.common.config import ConfigError
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 
 #: Subcommands of SPEC.md that are not built yet -> the issue that builds them.
-NOT_BUILT = {
-    "export": "actor-only policy export (issue #4)",
-    "infer": "running an exported policy without Ray (issue #4)",
-    "replay": "replaying a tuned trial's exact config and seed (issue #4)",
-}
+NOT_BUILT: dict[str, str] = {}
 
 
 class BadInput(Exception):
@@ -193,10 +190,81 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def cmd_not_built(args: argparse.Namespace) -> int:
-    what = NOT_BUILT[args.command]
-    print(f"coopmarl {args.command}: not implemented yet: {what}.", file=sys.stderr)
-    return EXIT_FAILURE
+def cmd_export(args: argparse.Namespace) -> int:
+    from rllib_ext.export import export
+
+    meta = export(args.checkpoint, args.out_dir, onnx=True if args.onnx else None)
+    spec = meta["modules"]["shared"]
+    if args.json:
+        print(json.dumps({"out_dir": str(args.out_dir), "checkpoint": args.checkpoint, "modules": meta["modules"],
+                          "agent_to_module": meta["agent_to_module"]}))
+    else:
+        files = [spec["torchscript"]] + ([spec["onnx"]] if spec["onnx"] else [])
+        print(f"exported actor ({spec['parameters']} parameters, inputs {spec['inputs']}) to {args.out_dir}: "
+              f"{', '.join(files)}, policy.json" + ("" if spec["onnx"] else " (no ONNX: onnx is not installed)"))
+    return EXIT_OK
+
+
+def cmd_infer(args: argparse.Namespace) -> int:
+    # Ray-free on purpose: rllib_ext.deploy imports torch, numpy and envs only.
+    from rllib_ext.deploy import infer
+
+    _positive("--episodes", args.episodes)
+    if args.config and args.env and args.config != args.env:
+        raise BadInput("give the config once: either CONFIG.yaml or --env ENV_CONFIG")
+    config_path = args.config or args.env
+    env_name = env_config = None
+    if config_path:
+        args.config = config_path
+        experiment = _load_training_experiment(args)
+        env_name, env_config = experiment.env.name, experiment.env.config
+    elif args.set:
+        raise BadInput("--set needs a CONFIG.yaml (or --env ENV_CONFIG) to override")
+    progress = Progress("infer", enabled=not args.quiet)
+    result = infer(args.out_dir, env_name, env_config, args.episodes, args.seed, progress=progress)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(_metrics_table(f"exported policy {args.out_dir}: {args.episodes} episodes (seed {args.seed})",
+                             result["metrics"], None))
+    return EXIT_OK
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    if args.address:
+        import os
+
+        os.environ.setdefault("RAY_AUTH_MODE", "token")
+    from rllib_ext.lifecycle import replay_experiment
+
+    trial, experiment = replay_experiment(args.experiment_dir, args.trial, args.out, args.set)
+    if not args.json:
+        print(f"replaying trial {trial.trial_id} ({trial.name}) grid {trial.grid}", file=sys.stderr)
+    from rllib_ext.run import print_summary, run
+
+    summary = run(experiment, sweep=False, address=args.address, quiet=args.json)
+    summary["replayed_trial"] = trial.trial_id
+    summary["replayed_trial_dir"] = str(trial.path)
+    summary["replayed_grid"] = trial.grid
+    print_summary(summary, args.json)
+    return EXIT_OK if not summary.get("failed_trials") else EXIT_FAILURE
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    _positive("--heuristic-episodes", args.heuristic_episodes, minimum=0)
+    import rllib_ext.training  # noqa: F401
+    from rllib_ext.plots import markdown, plot_experiment
+
+    out = args.out or str(Path(args.experiment_dir) / "curves.png")
+    result = plot_experiment(args.experiment_dir, out, args.heuristic_episodes)
+    if args.json:
+        print(json.dumps({"figure": result["figure"], "table": result["table"],
+                          "rows": [{k: (list(v) if isinstance(v, tuple) else v) for k, v in r.items()}
+                                   for r in result["rows"]]}))
+    else:
+        print(markdown(result["rows"]))
+        print(f"figure written to {result['figure']}, table to {result['table']}", file=sys.stderr)
+    return EXIT_OK
 
 
 # ------------------------------------------------------------------ parser
@@ -251,15 +319,41 @@ def build_parser() -> argparse.ArgumentParser:
                    help="where to write the evaluation figure (warehouse: picker similarity heatmap)")
     p.set_defaults(func=cmd_evaluate)
 
-    helps = {
-        "export": "write an actor-only artefact (no critic, no Ray needed to load)",
-        "infer": "run an exported artefact in the simulator with local observations only",
-        "replay": "re-run the best (or named) trial's exact config and seed",
-    }
-    for name, text in helps.items():
-        p = sub.add_parser(name, help=f"{text} [not implemented yet]")
-        p.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
-        p.set_defaults(func=cmd_not_built)
+    p = sub.add_parser("export", help="write an actor-only artefact (TorchScript, no critic, no Ray needed to load)")
+    p.add_argument("checkpoint", metavar="CHECKPOINT")
+    p.add_argument("out_dir", metavar="OUT_DIR")
+    p.add_argument("--onnx", action="store_true", help="require the ONNX copy too (needs the onnx package)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=cmd_export)
+
+    p = sub.add_parser("infer", help="run an exported artefact in the simulator with local observations only (no Ray)")
+    p.add_argument("out_dir", metavar="OUT_DIR", help="directory written by coopmarl export")
+    p.add_argument("config", metavar="CONFIG.yaml", nargs="?", default=None,
+                   help="experiment YAML whose env section to run (default: the env the policy was trained on)")
+    p.add_argument("--env", metavar="ENV_CONFIG", default=None, help="same as CONFIG.yaml")
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    add_set(p)
+    p.set_defaults(func=cmd_infer)
+
+    p = sub.add_parser("replay", help="re-run the best (or named) trial's exact config and seed as a fresh run")
+    p.add_argument("experiment_dir", metavar="EXPERIMENT_DIR")
+    p.add_argument("--trial", default="best", help="best (by the sweep's tune.metric) or a trial id / directory name")
+    p.add_argument("--out", default=None, metavar="DIR", help="where the replay goes (default: beside EXPERIMENT_DIR)")
+    p.add_argument("--address", default=None, help="Ray cluster to use (auto|HOST:PORT); default: start a local one")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    add_set(p)
+    p.set_defaults(func=cmd_replay)
+
+    p = sub.add_parser("plot", help="PNG training curves (mean, 95%% band across seeds) and a table vs the heuristics")
+    p.add_argument("experiment_dir", metavar="EXPERIMENT_DIR")
+    p.add_argument("--out", default=None, metavar="OUT.png", help="figure path (default EXPERIMENT_DIR/curves.png); "
+                   "the table goes beside it as OUT.md")
+    p.add_argument("--heuristic-episodes", type=int, default=20, help="episodes per heuristic (0: none)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=cmd_plot)
     return parser
 
 

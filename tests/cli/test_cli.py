@@ -9,7 +9,7 @@ import pytest
 from envs.common.stats import episode_seeds, summarise
 from envs.maintenance import MaintenanceConfig, run_baseline
 
-SUBCOMMANDS = ["baseline", "train", "tune", "evaluate", "export", "infer", "replay"]
+SUBCOMMANDS = ["baseline", "train", "tune", "evaluate", "export", "infer", "replay", "plot"]
 
 
 def coopmarl(*args, cwd=None):
@@ -92,8 +92,16 @@ def test_unknown_policy_and_missing_or_malformed_config(tmp_path, repo):
     assert out.returncode == 2 and str(bad) in out.stderr
 
 
-@pytest.mark.parametrize("name", ["train", "tune", "evaluate", "export", "infer", "replay"])
-def test_unbuilt_subcommands_say_so_and_exit_1(name):
-    out = coopmarl(name, "anything.yaml")
-    assert out.returncode == 1
-    assert "not implemented yet" in out.stderr
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["export", "no/such/checkpoint", "out"],
+        ["infer", "no/such/artefact", "--episodes", "1"],
+        ["replay", "no/such/experiment"],
+        ["plot", "no/such/experiment"],
+    ],
+)
+def test_lifecycle_commands_name_a_missing_path_and_exit_2(args, tmp_path):
+    out = coopmarl(*args, cwd=tmp_path)
+    assert out.returncode == 2, out.stderr
+    assert args[1] in out.stderr

@@ -1,0 +1,215 @@
+"""Load and run an exported policy artefact without Ray.
+
+This module imports only the standard library, numpy, torch and ``envs``;
+``coopmarl infer`` runs in a Python where ``import ray`` fails (tested). The
+artefact is written by :mod:`rllib_ext.export`; its layout::
+
+    OUT_DIR/
+      policy.json      metadata: spaces, agent -> module mapping, inputs/outputs,
+                       observation preprocessing, recurrent state, versions
+      <module>.pt      TorchScript of each module's actor (flat tensors in/out)
+      <module>.onnx    the same as ONNX, only when ``onnx`` was importable
+
+Each TorchScript program takes the tensors named in ``modules.<id>.inputs``
+(in that order) and returns those in ``outputs``:
+
+``obs``     ``[B, F]`` float32: row ``b`` is one agent's local observation;
+``state``   ``[B, N, F]``: only for the communicating actor (``actor: comm``),
+            the observations of the whole network (its neighbours' messages);
+``h``, ``c`` ``[B, layers, cell]``: LSTM state in (and out); zeros at episode start;
+``logits``  ``[B, A]``: unnormalised action log-probabilities; the greedy
+            action is their argmax.
+
+No pickle is involved: ``torch.jit.load`` reads code and tensors only.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from envs.common.config import ConfigError
+
+ARTEFACT_FILE = "policy.json"
+ARTEFACT_FORMAT = "coopmarl-policy"
+ARTEFACT_VERSION = 1
+
+
+def read_metadata(out_dir: str | Path) -> dict[str, Any]:
+    """``policy.json`` of an artefact; ConfigError naming the path if missing, corrupt or foreign."""
+    path = Path(out_dir)
+    meta_path = path / ARTEFACT_FILE
+    if not path.is_dir():
+        raise ConfigError(f"{path}: exported policy directory not found")
+    if not meta_path.is_file():
+        raise ConfigError(f"{path}: not an exported coopmarl policy (missing {ARTEFACT_FILE})")
+    try:
+        meta = json.loads(meta_path.read_text())
+    except json.JSONDecodeError as err:
+        raise ConfigError(f"{meta_path}: corrupt metadata ({err})") from None
+    if not isinstance(meta, dict) or meta.get("format") != ARTEFACT_FORMAT:
+        raise ConfigError(f"{meta_path}: not a {ARTEFACT_FORMAT} file")
+    if meta.get("format_version") != ARTEFACT_VERSION:
+        raise ConfigError(f"{meta_path}: format_version {meta.get('format_version')!r} is not "
+                          f"{ARTEFACT_VERSION} (re-export with this coopmarl)")
+    return meta
+
+
+class ExportedModule:
+    """One exported actor: ``step(inputs) -> logits`` with the recurrent state kept inside."""
+
+    def __init__(self, out_dir: Path, module_id: str, spec: dict[str, Any]):
+        import torch
+
+        self.torch = torch
+        self.module_id = module_id
+        self.spec = spec
+        path = out_dir / spec["torchscript"]
+        if not path.is_file():
+            raise ConfigError(f"{out_dir}: missing {spec['torchscript']} for module {module_id!r}")
+        try:
+            self.program = torch.jit.load(str(path), map_location="cpu")
+        except Exception as err:  # truncated or foreign file
+            raise ConfigError(f"{path}: cannot load the TorchScript policy ({type(err).__name__}: {err})") from None
+        self.program.eval()
+        self.inputs = list(spec["inputs"])
+        self.recurrent = spec.get("recurrent")
+        self._state: tuple[Any, Any] | None = None
+
+    def reset(self, batch: int) -> None:
+        """Zero recurrent state for ``batch`` agents (episode start)."""
+        if self.recurrent:
+            shape = (batch, int(self.recurrent["layers"]), int(self.recurrent["cell_size"]))
+            self._state = (self.torch.zeros(shape), self.torch.zeros(shape))
+
+    def logits(self, obs: np.ndarray, state: np.ndarray | None = None) -> np.ndarray:
+        """``[B, A]`` logits for ``obs [B, F]`` (and the network state for ``comm`` actors)."""
+        torch = self.torch
+        obs_t = torch.as_tensor(np.asarray(obs, dtype=np.float32))
+        if self.recurrent and (self._state is None or self._state[0].shape[0] != obs_t.shape[0]):
+            self.reset(obs_t.shape[0])
+        args = []
+        for name in self.inputs:
+            if name == "obs":
+                args.append(obs_t)
+            elif name == "state":
+                if state is None:
+                    raise ValueError(f"module {self.module_id!r} needs the network state (actor: comm)")
+                st = torch.as_tensor(np.asarray(state, dtype=np.float32))
+                args.append(st.unsqueeze(0).expand(obs_t.shape[0], *st.shape) if st.dim() == 2 else st)
+            elif name == "h":
+                args.append(self._state[0])
+            elif name == "c":
+                args.append(self._state[1])
+            else:
+                raise ConfigError(f"module {self.module_id!r}: unknown input {name!r} in {ARTEFACT_FILE}")
+        with torch.no_grad():
+            out = self.program(*args)
+        if self.recurrent:
+            logits, h, c = out
+            self._state = (h, c)
+        else:
+            logits = out
+        return logits.numpy()
+
+
+class ExportedPolicy:
+    """A whole exported multi-agent policy; ``policy(core) -> actions`` for ``envs`` episode runners.
+
+    Every agent's action comes from its mapped module applied to that agent's
+    own row of the observation (``core.obs[i]`` for agent ``possible_agents[i]``).
+    """
+
+    def __init__(self, out_dir: str | Path):
+        self.out_dir = Path(out_dir)
+        self.meta = read_metadata(self.out_dir)
+        self.agents: list[str] = list(self.meta["agents"])
+        mapping = self.meta["agent_to_module"]
+        self.modules = {mid: ExportedModule(self.out_dir, mid, spec) for mid, spec in self.meta["modules"].items()}
+        missing = [a for a in self.agents if mapping.get(a) not in self.modules]
+        if missing:
+            raise ConfigError(f"{self.out_dir / ARTEFACT_FILE}: agent {missing[0]!r} maps to no exported module")
+        # rows of the observation matrix each module serves
+        self.rows = {mid: np.array([i for i, a in enumerate(self.agents) if mapping[a] == mid], dtype=np.int64)
+                     for mid in self.modules}
+        self.num_actions = int(next(iter(self.meta["modules"].values()))["action_space"]["n"])
+
+    def reset(self) -> None:
+        for mid, module in self.modules.items():
+            module.reset(len(self.rows[mid]))
+
+    def logits(self, obs: np.ndarray) -> np.ndarray:
+        """``[N, A]`` logits for the agents' observations ``obs [N, F]`` (row i = agent i)."""
+        obs = np.asarray(obs, dtype=np.float32)
+        if obs.shape[0] != len(self.agents):
+            raise ValueError(f"observation has {obs.shape[0]} rows; the policy has {len(self.agents)} agents")
+        out = np.zeros((len(self.agents), self.num_actions), dtype=np.float32)
+        for mid, module in self.modules.items():
+            rows = self.rows[mid]
+            out[rows] = module.logits(obs[rows], state=obs)
+        return out
+
+    def actions(self, obs: np.ndarray) -> np.ndarray:
+        """Greedy actions ``[N]``."""
+        return self.logits(obs).argmax(-1).astype(np.int64)
+
+    def __call__(self, core) -> np.ndarray:
+        if core.t == 0:
+            self.reset()
+        return self.actions(core.obs)
+
+
+def check_env_matches(meta: dict[str, Any], env_name: str, env_config) -> None:
+    """ConfigError when the simulator ``env_config`` does not fit the exported policy."""
+    if env_name != meta["env"]["name"]:
+        raise ConfigError(f"env.name: {env_name!r} but the policy was exported for {meta['env']['name']!r}")
+    if env_name == "maintenance":
+        from envs.maintenance import MaintenanceCore
+
+        core = MaintenanceCore(env_config)
+        n_agents, obs_dim = len(meta["agents"]), int(meta["observation"]["shape"][-1])
+        if env_config.num_assets != n_agents:
+            raise ConfigError(f"env.config.num_assets: {env_config.num_assets} but the policy has {n_agents} agents")
+        if core.obs_dim != obs_dim:
+            raise ConfigError(f"env.config: observations have {core.obs_dim} features, the policy expects {obs_dim} "
+                              f"(check include_asset_id and the sensor settings)")
+
+
+def infer(out_dir: str | Path, env_name: str | None, env_config, episodes: int, seed: int,
+          progress=None) -> dict[str, Any]:
+    """Run the artefact for ``episodes`` seeded episodes; the ``--json`` object of ``coopmarl infer``.
+
+    With ``env_config`` None the simulator config stored in the artefact is used.
+    """
+    from envs.common.stats import episode_seeds, summarise
+
+    policy = ExportedPolicy(out_dir)
+    meta = policy.meta
+    if env_name is None:
+        env_name = meta["env"]["name"]
+    if env_name != "maintenance":
+        raise ConfigError(f"env.name: running exported {env_name!r} policies is not implemented yet")
+    from envs.common.config import from_mapping
+    from envs.maintenance import MaintenanceConfig, MaintenanceCore
+    from envs.maintenance.evaluation import run_episode
+
+    if env_config is None:
+        env_config = from_mapping(MaintenanceConfig, meta["env"]["config"], prefix="env.config")
+    check_env_matches(meta, env_name, env_config)
+    core = MaintenanceCore(env_config)
+    per_episode = []
+    seeds = episode_seeds(seed, episodes)
+    for i, s in enumerate(seeds):
+        per_episode.append(run_episode(core, policy, s).metrics())
+        if progress:
+            progress(i + 1, len(seeds))
+    return {
+        "policy": "exported-greedy",
+        "episodes": episodes,
+        "seed": seed,
+        "artefact": str(Path(out_dir)),
+        "metrics": summarise(per_episode),
+    }

@@ -1,0 +1,137 @@
+"""``coopmarl plot EXPERIMENT_DIR``: training curves of the domain metrics and a table against the heuristics.
+
+Trials that differ only in ``training.seed`` form one curve: the mean across
+seeds with a 95% band (mean +- t_{0.975, n-1} * std / sqrt(n); no band for
+one seed), like thesis Fig. 3.7. Curves are read from each trial's
+``result.json``; the heuristics (corrective, preventive) are run on the same
+simulator config for ``heuristic_episodes`` seeded episodes and drawn as
+dashed lines. The training-time metrics come from the exploring (sampling)
+policy; ``coopmarl evaluate`` gives the greedy policy's numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rllib_ext.lifecycle import Trial, load_trials, metric_value
+
+#: (result key, panel title, heuristic metric name)
+PANELS = (
+    ("env_runners/availability", "network availability", "availability"),
+    ("env_runners/maintenance_frequency", "maintenance frequency (requests / step)", "maintenance_frequency"),
+    ("env_runners/episode_return_mean", "episode return (as trained: reward_scale applied)", "episode_return"),
+)
+
+# two-sided 95% Student-t quantiles for n-1 = 1..10 degrees of freedom (1.96 beyond)
+_T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262, 10: 2.228}
+
+
+def group_label(trial: Trial) -> str:
+    rest = {k: v for k, v in trial.grid.items() if k != "training.seed"}
+    return ", ".join(f"{k}={v}" for k, v in sorted(rest.items())) or "all trials"
+
+
+def curves(trials: list[Trial], key: str) -> dict[str, dict[str, np.ndarray]]:
+    """label -> {"iteration", "mean", "low", "high", "n"} across the seeds of each group."""
+    groups: dict[str, list[Trial]] = {}
+    for t in trials:
+        groups.setdefault(group_label(t), []).append(t)
+    out = {}
+    for label, members in groups.items():
+        series = []
+        for t in members:
+            by_iter = {int(r["training_iteration"]): metric_value(r, key) for r in t.rows if "training_iteration" in r}
+            series.append(by_iter)
+        iters = sorted(set().union(*series)) if series else []
+        values = np.array([[s.get(i, math.nan) for i in iters] for s in series], dtype=float)
+        with np.errstate(all="ignore"):
+            n = np.sum(~np.isnan(values), axis=0)
+            mean = np.nanmean(values, axis=0) if len(iters) else np.array([])
+            std = np.nanstd(values, axis=0, ddof=1) if len(series) > 1 else np.zeros_like(mean)
+        t = np.array([_T975.get(int(k) - 1, 1.96) if k > 1 else 0.0 for k in n])
+        half = np.where(n > 1, t * std / np.sqrt(np.maximum(n, 1)), 0.0)
+        out[label] = {"iteration": np.array(iters), "mean": mean, "low": mean - half, "high": mean + half, "n": n}
+    return out
+
+
+def heuristic_metrics(trial: Trial, episodes: int, seed: int = 0) -> dict[str, dict[str, float]]:
+    """Heuristic name -> metric -> mean, on the trial's simulator config."""
+    from envs.common.stats import episode_seeds, summarise
+    from envs.maintenance import run_baseline
+    from rllib_ext import experiment as exp_mod
+
+    experiment = exp_mod.validate(trial.resolved_raw())
+    if experiment.env.name != "maintenance":
+        return {}
+    config = experiment.env.config
+    algo = experiment.sections.get("algorithm")
+    scale = getattr(algo, "reward_scale", None)
+    scale = (1.0 / config.num_assets) if scale is None else scale
+    out = {}
+    for name in ("corrective", "preventive"):
+        summary = summarise(run_baseline(config, name, episode_seeds(seed, episodes)))
+        row = {k: v["mean"] for k, v in summary.items()}
+        # RLlib's episode return sums every agent's (scaled) copy of the shared reward
+        row["episode_return"] = row["episode_return"] * scale * config.num_assets
+        out[name] = row
+    return out
+
+
+def comparison_table(trials: list[Trial], heuristics: dict[str, dict[str, float]]) -> list[dict[str, Any]]:
+    """Rows ``{"policy", "seeds", metric: (mean, std)}``: final iteration per group, then the heuristics."""
+    rows = []
+    for label in dict.fromkeys(group_label(t) for t in trials):
+        members = [t for t in trials if group_label(t) == label]
+        row: dict[str, Any] = {"policy": f"learned ({label})", "seeds": len(members)}
+        for key, _, name in PANELS:
+            vals = np.array([metric_value(t.final(), key) for t in members], dtype=float)
+            vals = vals[~np.isnan(vals)]
+            row[name] = (float(vals.mean()), float(vals.std())) if len(vals) else (math.nan, math.nan)
+        rows.append(row)
+    for name, metrics in heuristics.items():
+        rows.append({"policy": name, "seeds": 1, **{m: (metrics[m], 0.0) for _, _, m in PANELS}})
+    return rows
+
+
+def markdown(rows: list[dict[str, Any]]) -> str:
+    lines = ["| policy | seeds | availability | maintenance frequency | episode return |", "|---|---|---|---|---|"]
+    for r in rows:
+        cells = [f"{r[m][0]:.4f} ± {r[m][1]:.4f}" for m in ("availability", "maintenance_frequency", "episode_return")]
+        lines.append(f"| {r['policy']} | {r['seeds']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def plot_experiment(exp_dir: str | Path, out_png: str | Path, heuristic_episodes: int = 20) -> dict[str, Any]:
+    """Write the curves PNG and ``<out>.md`` (the table); returns ``{"figure", "table", "rows"}``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    trials = load_trials(exp_dir)
+    heuristics = heuristic_metrics(trials[0], heuristic_episodes) if heuristic_episodes > 0 else {}
+    fig, axes = plt.subplots(1, len(PANELS), figsize=(5 * len(PANELS), 3.8))
+    for ax, (key, title, name) in zip(axes, PANELS):
+        for label, c in curves(trials, key).items():
+            (line,) = ax.plot(c["iteration"], c["mean"], label=f"{label} (n={int(c['n'].max()) if len(c['n']) else 0})")
+            ax.fill_between(c["iteration"], c["low"], c["high"], color=line.get_color(), alpha=0.25, linewidth=0)
+        for h, style in zip(heuristics, ("--", ":")):
+            ax.axhline(heuristics[h][name], color="black", linestyle=style, linewidth=1, label=h)
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel("training iteration")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"{Path(exp_dir).name}: mean and 95% band across seeds", fontsize=10)
+    fig.tight_layout()
+    out = Path(out_png)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    rows = comparison_table(trials, heuristics)
+    table = out.with_suffix(".md")
+    table.write_text(markdown(rows) + "\n")
+    return {"figure": str(out), "table": str(table), "rows": rows}
