@@ -119,6 +119,8 @@ def run(experiment: exp_mod.Experiment, *, sweep: bool, address: str | None = No
         failure_config=tune.FailureConfig(max_failures=training.max_trial_failures),
         verbose=0 if quiet else 1,
     )
+    # Tune's experiment-state period (default: adaptive, >= 10 s); it is read when the Tuner starts.
+    os.environ.setdefault("TUNE_GLOBAL_CHECKPOINT_S", str(training.experiment_state_every_s))
     if resume is not None:
         path = resume_dir(experiment, resume)
         # Finished trials stay as they are; unfinished and errored ones continue

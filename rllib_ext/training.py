@@ -166,6 +166,9 @@ class TrainingSection:
     """Recreate a failed sub-env inside its EnvRunner instead of restarting the runner."""
     max_trial_failures: int = 0
     """Tune retries a failed trial from its last checkpoint this many times (-1: forever)."""
+    experiment_state_every_s: float = 2.0
+    """How often Tune saves the sweep's state (trial statuses) that ``--resume`` reads; a
+    driver killed sooner than this after a trial finished would resume that trial."""
     fault_injection_step: Optional[int] = None
     """Testing only: an env of a remote EnvRunner raises once at this step of its life
     (the one-shot is recorded in ``fault_injection_marker``)."""
@@ -179,6 +182,8 @@ class TrainingSection:
         require(self.env_runner_restart_delay_s >= 0, "env_runner_restart_delay_s", self.env_runner_restart_delay_s,
                 "must be >= 0")
         require(self.max_trial_failures >= -1, "max_trial_failures", self.max_trial_failures, "must be >= -1")
+        require(self.experiment_state_every_s > 0, "experiment_state_every_s", self.experiment_state_every_s,
+                "must be > 0")
         if self.fault_injection_step is not None:
             require(self.fault_injection_step >= 1, "fault_injection_step", self.fault_injection_step, "must be >= 1")
             require(bool(self.fault_injection_marker) and os.path.isabs(self.fault_injection_marker),
