@@ -1,0 +1,98 @@
+"""The ``algorithm`` (``name: eccles``) and ``model`` sections of emergent-communication experiments.
+
+Pure dataclass (no ray, no torch) so that validating a YAML stays cheap.
+Defaults are the author's (SPEC.md Domain 4): batch 32, Adam 3e-4, clip 1.0,
+speaker ``0.1 * PS`` with ``PS = -(32 H(pi_bar) - 0.3 sum (H - 1.0)^2)``,
+listener ``0.01 PL + 0.001 CE - 0.03 sum H``, heads 1024 wide.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal, Optional
+
+from envs.common.config import require
+
+ALGORITHM_NAME = "eccles"
+
+
+@dataclass(frozen=True)
+class EcclesSection:
+    """Independent REINFORCE speakers and listeners with the Eccles et al. (2019) biases (thesis 5.1.2)."""
+
+    name: Literal["eccles"] = "eccles"
+    """Selects this learner."""
+    batch_size: int = 32
+    """Games per gradient step (per pair in the carousel); the author's 32."""
+    lr: float = 3e-4
+    """Adam learning rate of every agent."""
+    grad_clip: float = 1.0
+    """Global-norm gradient clip per agent."""
+    updates_per_iteration: Optional[int] = None
+    """Gradient steps per training iteration; default one epoch, i.e.
+    ceil(|train split| / batch_size) (an epoch is the unit of the entropy schedule)."""
+    ps_coeff: float = 0.1
+    """Weight of the positive-signalling term in the speaker loss."""
+    entropy_weight: float = 32.0
+    """lambda: weight of the batch-mean message entropy H(pi_bar) inside PS (terms are
+    sums over the batch, so 32 = batch size weighs it like one per-sample term)."""
+    entropy_target_weight: float = 0.3
+    """Weight of sum_i (H(pi_i) - H_target)^2 inside PS."""
+    entropy_target: float = 1.0
+    """H_target (nats) for each sample's message entropy."""
+    entropy_schedule: Literal["constant", "linear", "step", "exponential", "none"] = "constant"
+    """How lambda changes with training epochs t: ``constant`` (Eccles et al.),
+    ``linear`` lambda max(1 - t/c, 0) (thesis eq. 5.6), ``step`` (lambda until c, then 0),
+    ``exponential`` lambda exp(-t/c), ``none`` (0: the no-entropy ablation)."""
+    entropy_schedule_epochs: float = 300.0
+    """c (epochs) of the schedule (the author's 300; thesis sweeps 100..500)."""
+    pl_coeff: float = 0.01
+    """Weight of the positive-listening term L_pl in the listener loss."""
+    ce_coeff: float = 0.001
+    """Weight of the cross-entropy that trains the listener's message-free pass."""
+    listener_entropy_coeff: float = 0.03
+    """Weight of the listener's policy-entropy bonus (sum over the batch)."""
+    eval_games: int = 1000
+    """Greedy games per split for the per-iteration accuracy and protocol metrics."""
+    torch_threads: int = 1
+    """Intra-op threads of torch in the trial process (1: small batches on a shared
+    2-core machine run fastest single-threaded; more threads oversubscribe)."""
+    pairwise_games: int = 100
+    """Greedy games per speaker x listener pairing for the carousel's pairwise reward matrix
+    (thesis Fig. 5.6: 100 episodes)."""
+
+    def __post_init__(self) -> None:
+        require(self.batch_size >= 2, "batch_size", self.batch_size, "must be >= 2 (the batch-mean entropy needs a batch)")
+        for name in ("lr", "grad_clip", "entropy_schedule_epochs"):
+            require(getattr(self, name) > 0, name, getattr(self, name), "must be > 0")
+        for name in ("ps_coeff", "entropy_weight", "entropy_target_weight", "entropy_target", "pl_coeff",
+                     "ce_coeff", "listener_entropy_coeff"):
+            require(getattr(self, name) >= 0, name, getattr(self, name), "must be >= 0")
+        if self.updates_per_iteration is not None:
+            require(self.updates_per_iteration >= 1, "updates_per_iteration", self.updates_per_iteration, "must be >= 1")
+        require(self.eval_games >= 1, "eval_games", self.eval_games, "must be >= 1")
+        require(self.torch_threads >= 1, "torch_threads", self.torch_threads, "must be >= 1")
+        require(self.pairwise_games >= 1, "pairwise_games", self.pairwise_games, "must be >= 1")
+
+    def learner_config(self) -> dict:
+        """The loss settings the Learner reads (``learner_config_dict``)."""
+        keys = ("ps_coeff", "entropy_weight", "entropy_target_weight", "entropy_target", "entropy_schedule",
+                "entropy_schedule_epochs", "pl_coeff", "ce_coeff", "listener_entropy_coeff")
+        return {k: getattr(self, k) for k in keys}
+
+
+@dataclass(frozen=True)
+class CommModelSection:
+    """The ``model`` section of ``referential`` / ``carousel`` experiments: speaker and listener networks."""
+
+    head_hidden: int = 1024
+    """Width of the two hidden layers of every head (the author's 1024)."""
+    multi_head: bool = False
+    """One head per partner; only the primary head trains the CNN (thesis 5.2.2; carousel only)."""
+    head_init: Literal["random", "copy"] = "random"
+    """``copy``: at the first partner switch, initialise the other heads from the primary head."""
+
+    def __post_init__(self) -> None:
+        require(self.head_hidden >= 1, "head_hidden", self.head_hidden, "must be >= 1")
+        if self.head_init == "copy":
+            require(self.multi_head, "head_init", self.head_init, "'copy' needs multi_head: true")

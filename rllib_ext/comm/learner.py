@@ -1,0 +1,75 @@
+"""Independent REINFORCE learner with the Eccles et al. biases (thesis 5.1.2; SPEC.md Domain 4).
+
+One Learner holds every agent's module (speakers and listeners, independent
+parameters, one Adam optimizer each: lr 3e-4, global-norm clip 1.0). Per module:
+
+speaker::
+
+    L_s = -sum_i log pi_s(m_i|o_i) r_i + ps_coeff * L_ps(lambda(t))
+
+listener::
+
+    L_l = -sum_i log pi_l(a_i|o_i, m_i) r_i + pl_coeff * L_pl + ce_coeff * L_ce
+          - entropy_coeff * sum_i H(pi_l(.|o_i, m_i))
+
+(:mod:`rllib_ext.comm.biases` has each term). The message reaches the
+listener as a one-hot observation of a sampled symbol: no gradient crosses
+the channel. ``lambda(t)`` follows the configured schedule in training
+epochs; the driver passes ``t`` in the ``timesteps`` dict of every update
+(key :data:`EPOCH_KEY`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ray.rllib.core.columns import Columns
+from ray.rllib.core.learner.torch.torch_learner import TorchLearner
+
+from rllib_ext.comm import biases
+from rllib_ext.comm.modules import NO_MESSAGE_LOGITS, ListenerModule
+
+EPOCH_KEY = "comm_epoch"
+
+
+class EcclesLearner(TorchLearner):
+    """REINFORCE + positive signalling (speakers) / positive listening (listeners)."""
+
+    def build(self) -> None:
+        super().build()
+        self.epoch = 0.0
+
+    def before_gradient_based_update(self, *, timesteps: dict[str, Any]) -> None:
+        super().before_gradient_based_update(timesteps=timesteps)
+        self.epoch = float(timesteps.get(EPOCH_KEY, 0.0))
+
+    def current_entropy_weight(self) -> float:
+        c = self.config.learner_config_dict
+        return biases.entropy_weight(c["entropy_schedule"], c["entropy_weight"], self.epoch,
+                                     c["entropy_schedule_epochs"])
+
+    def compute_loss_for_module(self, *, module_id, config, batch, fwd_out):
+        c = config.learner_config_dict
+        module = self.module[module_id].unwrapped()
+        logits = fwd_out[Columns.ACTION_DIST_INPUTS]
+        actions, rewards = batch[Columns.ACTIONS], batch[Columns.REWARDS].float()
+        policy_loss = biases.reinforce_loss(logits, actions, rewards)
+        entropy = biases.categorical_entropy(logits)
+        if isinstance(module, ListenerModule):
+            free = fwd_out[NO_MESSAGE_LOGITS]
+            pl = biases.positive_listening_loss(logits, free)
+            ce = biases.no_message_cross_entropy(logits, free)
+            total = (policy_loss + c["pl_coeff"] * pl + c["ce_coeff"] * ce
+                     - c["listener_entropy_coeff"] * entropy.sum())
+            self.metrics.log_dict({"policy_loss": policy_loss, "positive_listening_loss": pl,
+                                   "no_message_cross_entropy": ce, "entropy": entropy.mean()},
+                                  key=module_id, window=1)
+            return total
+        weight = self.current_entropy_weight()
+        ps = biases.positive_signalling_loss(logits, weight, c["entropy_target_weight"], c["entropy_target"])
+        total = policy_loss + c["ps_coeff"] * ps
+        self.metrics.log_dict({"policy_loss": policy_loss, "positive_signalling_loss": ps,
+                               "entropy": entropy.mean(), "batch_mean_entropy": biases.batch_mean_entropy(logits),
+                               "entropy_weight": weight},
+                              key=module_id, window=1)
+        return total
