@@ -121,6 +121,10 @@ def evaluate(checkpoint: str | Path, episodes: int, seed: int, explore: bool = F
         from rllib_ext.warehouse_training import evaluate_warehouse
 
         register_evaluator("warehouse", evaluate_warehouse)
+    if "referential" not in EVALUATORS:
+        from rllib_ext.comm.registry import register_evaluators
+
+        register_evaluators()
     if "binpack" not in EVALUATORS:
         from rllib_ext.alphazero import register as register_alphazero
 

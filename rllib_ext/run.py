@@ -194,6 +194,9 @@ def _summary_metrics(metrics: dict[str, Any]) -> dict[str, Any]:
                  "mean_reward", "optimality_ratio", "utilisation"):
         if name in runners:
             out[name] = runners[name]
+    for name, value in (metrics.get("comm") or {}).items():  # emergent communication (rllib_ext.comm)
+        if isinstance(value, (int, float)):
+            out[name] = value
     return out
 
 

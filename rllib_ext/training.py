@@ -242,7 +242,16 @@ def register_builder(env_name: str, builder) -> None:
     BUILDERS[env_name] = builder
 
 
+def _ensure_sections() -> None:
+    """Register the sections of domains whose config modules are cheap to import (no ray/torch)."""
+    if "eccles" not in ALGORITHM_SECTIONS:
+        from rllib_ext.comm.registry import register_sections
+
+        register_sections()
+
+
 def _parse_algorithm(value, raw):
+    _ensure_sections()
     value = dict(value or {})
     name = value.get("name", "a2c")
     if name not in ALGORITHM_SECTIONS:
@@ -265,6 +274,7 @@ def register_model_section(env_name: str, cls: type) -> None:
 
 
 def _parse_model(value, raw):
+    _ensure_sections()
     if "warehouse" not in MODEL_SECTIONS:
         from rllib_ext.warehouse_config import WarehouseModelSection
 
@@ -306,6 +316,10 @@ def _ensure_builders() -> None:
         from rllib_ext.warehouse_training import build_warehouse_config
 
         register_builder("warehouse", build_warehouse_config)
+    if "referential" not in BUILDERS:
+        from rllib_ext.comm.registry import register_builders
+
+        register_builders()
     if "binpack" not in BUILDERS:  # AlphaZero with Ranked Reward (rllib_ext.alphazero)
         from rllib_ext.alphazero import register as register_alphazero
 
