@@ -59,6 +59,7 @@ class MaintenanceMultiAgentEnv(MultiAgentEnv):
             # RLlib passes an EnvContext (a dict subclass with worker info).
             fields = dict(config or {})
             self.reward_scale = float(fields.pop("reward_scale", 1.0))
+            self.local_only = bool(fields.pop("local_only", False))
             self._fault_step = fields.pop("_fault_injection_step", None)
             self._fault_marker = fields.pop("_fault_injection_marker", None)
             if getattr(config, "worker_index", 0) < 1:
@@ -68,8 +69,9 @@ class MaintenanceMultiAgentEnv(MultiAgentEnv):
         n, f = self.env_config.num_assets, self.core.obs_dim
         self.possible_agents = [f"asset_{i}" for i in range(n)]
         self.agents = list(self.possible_agents)
-        space = gym.spaces.Dict({
-            "obs": gym.spaces.Box(-np.inf, np.inf, (f,), np.float32),
+        local = gym.spaces.Box(-np.inf, np.inf, (f,), np.float32)
+        space = local if self.local_only else gym.spaces.Dict({
+            "obs": local,
             "state": gym.spaces.Box(-np.inf, np.inf, (n, f), np.float32),
         })
         self.observation_spaces = {a: space for a in self.possible_agents}
@@ -119,8 +121,9 @@ class MaintenanceMultiAgentEnv(MultiAgentEnv):
         return obs, rewards, terminateds, truncateds, infos
 
     def _observations(self) -> dict[str, dict[str, np.ndarray]]:
-        obs = self.core.obs
-        state = obs.copy()
+        state = self.core.obs.copy()
+        if self.local_only:
+            return {a: state[i] for i, a in enumerate(self.possible_agents)}
         return {a: {"obs": state[i], "state": state} for i, a in enumerate(self.possible_agents)}
 
 
