@@ -17,11 +17,12 @@ def coopmarl(*args, timeout=600):
                           timeout=timeout)
 
 
-def write_config(tmp_path, algorithm="a2c", critic="convmaac", iterations=2, grid=None, **training):
+def write_config(tmp_path, algorithm="a2c", critic="convmaac", iterations=2, grid=None, actor="local", **training):
     raw = {
         "env": {"name": "maintenance", "config": {"topology": "star"}},
         "algorithm": {"name": algorithm, "train_batch_size": 400, **({"minibatch_size": 200} if algorithm == "ppo" else {})},
-        "model": {"critic": critic, "actor_hidden": [32, 32], "critic_hidden": [32, 32], "gcn_hidden": 16},
+        "model": {"critic": critic, "actor": actor, "actor_hidden": [32, 32], "critic_hidden": [32, 32],
+                  "gcn_hidden": 16},
         "training": {"iterations": iterations, "checkpoint_every": 1, "output_dir": str(tmp_path / "results"),
                      "name": "run", **training},
     }
@@ -86,11 +87,17 @@ def test_evaluate_rejects_missing_or_corrupt_checkpoints(trained, tmp_path):
     assert out.returncode == 2 and "corrupt" in out.stderr
 
 
-def test_ppo_and_iac_train_too(tmp_path):
-    out = coopmarl("train", str(write_config(tmp_path, algorithm="ppo", critic="iac", iterations=1)), "--json")
+@pytest.mark.parametrize("algorithm, critic, actor", [("ppo", "iac", "local"), ("a2c", "maac", "local"),
+                                                     ("ppo", "maac", "comm")])
+def test_every_method_trains_with_finite_losses(tmp_path, algorithm, critic, actor):
+    out = coopmarl("train", str(write_config(tmp_path, algorithm=algorithm, critic=critic, actor=actor,
+                                             iterations=1)), "--json")
     assert out.returncode == 0, out.stderr[-3000:]
     summary = json.loads(out.stdout.strip().splitlines()[-1])
     assert summary["metrics"]["training_iteration"] == 1
+    assert 0.0 <= summary["metrics"]["availability"] <= 1.0
+    row = json.loads((Path(summary["best_trial_dir"]) / "result.json").read_text().splitlines()[-1])
+    assert math.isfinite(row["learners"]["shared"]["total_loss"])
 
 
 def test_tune_runs_the_grid(tmp_path):
