@@ -108,6 +108,10 @@ class CoopPPOConfig(PPOConfig):
 class CoopPPO(PPO):
     """PPO that accepts a coopmarl param space (see :mod:`rllib_ext.training`)."""
 
+    #: Columns of Tune's progress reporter: the domain metrics first (absent keys are skipped).
+    _progress_metrics = ("env_runners/availability", "env_runners/maintenance_frequency",
+                         "env_runners/episode_return_mean", "num_env_steps_sampled_lifetime")
+
     def __init__(self, config=None, env=None, **kwargs):
         from rllib_ext.training import resolve_trial_config
 
