@@ -26,6 +26,7 @@ No pickle is involved: ``torch.jit.load`` reads code and tensors only.
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -71,7 +72,9 @@ class ExportedModule:
         if not path.is_file():
             raise ConfigError(f"{out_dir}: missing {spec['torchscript']} for module {module_id!r}")
         try:
-            self.program = torch.jit.load(str(path), map_location="cpu")
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", DeprecationWarning)  # torch 2.13: TorchScript is deprecated
+                self.program = torch.jit.load(str(path), map_location="cpu")
         except Exception as err:  # truncated or foreign file
             raise ConfigError(f"{path}: cannot load the TorchScript policy ({type(err).__name__}: {err})") from None
         self.program.eval()

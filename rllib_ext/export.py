@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import platform
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -148,10 +149,14 @@ def export(checkpoint: str | Path, out_dir: str | Path, onnx: bool | None = None
         names_out += ["h", "c"]
         recurrent_spec = {"layers": int(layers), "cell_size": int(cell), "initial": "zeros",
                           "layout": "[batch, layers, cell]"}
-    with torch.no_grad():
-        program = torch.jit.trace(flat, tuple(example), check_trace=False)
     ts_name = f"{MODULE_ID}.pt"
-    torch.jit.save(program, str(out / ts_name))
+    with warnings.catch_warnings(), torch.no_grad():
+        # torch 2.13 marks TorchScript deprecated in favour of torch.export, and the LSTM's
+        # input-size checks trace as constants (the sizes are fixed for a given artefact)
+        warnings.simplefilter("ignore", DeprecationWarning)
+        warnings.simplefilter("ignore", torch.jit.TracerWarning)
+        program = torch.jit.trace(flat, tuple(example), check_trace=False)
+        torch.jit.save(program, str(out / ts_name))
 
     onnx_name = None
     if onnx is not False:
