@@ -162,7 +162,7 @@ def cmd_throughput(args) -> None:
     algo = tr.build_algorithm_config(experiment).build_algo()
     try:
         runner = algo.env_runner_group.local_env_runner
-        inner = runner.env.unwrapped
+        inner = runner.env.unwrapped.envs[0].unwrapped  # SyncVectorMultiAgentEnv of one sub-env
         runner.sample(num_timesteps=200, random_actions=False)  # warm-up
         w0, t0, sampled = inner.total_warehouse_steps, time.perf_counter(), 0
         while time.perf_counter() - t0 < args.seconds:
@@ -171,10 +171,11 @@ def cmd_throughput(args) -> None:
         dt = time.perf_counter() - t0
         results["rllib_env_steps_per_s"] = sampled / dt
         results["rllib_warehouse_steps_per_s"] = (inner.total_warehouse_steps - w0) / dt
-        t0 = time.perf_counter()
-        algo.train()
-        results["one_iteration_s"] = time.perf_counter() - t0
-        results["train_batch_size"] = experiment.sections["algorithm"].train_batch_size
+        if args.train_iteration:
+            t0 = time.perf_counter()
+            algo.train()
+            results["one_iteration_s"] = time.perf_counter() - t0
+            results["train_batch_size"] = experiment.sections["algorithm"].train_batch_size
     finally:
         algo.stop()
     results["rllib_vs_core_warehouse_steps"] = results["rllib_warehouse_steps_per_s"] / results["core_fm_steps_per_s"]
@@ -196,6 +197,7 @@ def main() -> None:
     p = sub.add_parser("throughput")
     p.add_argument("--config", default="tune_configs/warehouse/hsnac_thesis.yaml")
     p.add_argument("--seconds", type=float, default=20.0)
+    p.add_argument("--train-iteration", action="store_true", help="also time one full training iteration")
     p.set_defaults(func=cmd_throughput)
     args = parser.parse_args()
     args.func(args)

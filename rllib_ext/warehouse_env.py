@@ -314,6 +314,11 @@ class WarehouseMultiAgentEnv(MultiAgentEnv):
 
 
 def env_creator(config: dict[str, Any]) -> WarehouseMultiAgentEnv:
+    # Sampling runs many tiny forward passes; on 2 shared cores torch's intra-op
+    # thread pool only adds contention (measured: ~60% of sampling time under load).
+    import torch
+
+    torch.set_num_threads(1)
     return WarehouseMultiAgentEnv(config)
 
 

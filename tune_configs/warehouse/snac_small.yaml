@@ -30,10 +30,10 @@ model:
   distance_bias: true
 algorithm:
   name: a2c
-  gamma: 0.99
+  gamma: 0.999  # per decision (macro-action), not per 5 s step: see docs/results/warehouse.md
   gae_lambda: 0.95
-  actor_lr: 1.0e-3
-  critic_lr: 3.0e-3
+  actor_lr: 3.0e-4
+  critic_lr: 1.0e-3
   entropy_coeff: 0.01
   grad_clip: 1.0
   train_batch_size: 500
@@ -41,6 +41,6 @@ training:
   iterations: 240
   seed: 0
   num_env_runners: 0
-  checkpoint_every: 20
+  checkpoint_every: 10
   keep_checkpoints: 2
   checkpoint_metric: env_runners/picker_pick_rate
