@@ -16,7 +16,10 @@ class MaintenanceMetrics(RLlibCallback):
         if metrics_logger is None:
             return
         infos = episode.get_infos(-1)
-        info = infos.get("asset_0") if isinstance(infos, dict) else None
+        if not isinstance(infos, dict):
+            return
+        # multi-agent view: {agent: info}, metrics on asset_0; joint view: the info itself
+        info = infos if "availability" in infos else infos.get("asset_0")
         if not info:
             return
         for name in MAINTENANCE_METRICS:

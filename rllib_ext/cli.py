@@ -368,6 +368,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"coopmarl {args.command}: interrupted", file=sys.stderr)
         return 130
+    except Exception as err:  # anything else: a clean one-line message, exit 1
+        if "COOPMARL_DEBUG" in __import__("os").environ:
+            raise
+        print(f"coopmarl {args.command}: failed: {type(err).__name__}: {err}", file=sys.stderr)
+        return EXIT_FAILURE
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -49,11 +49,17 @@ def load_experiment(checkpoint: str | Path) -> exp_mod.Experiment:
     return exp_mod.validate(raw, meta)
 
 
-def load_module(checkpoint: str | Path, module_id: str = "shared"):
-    """A bare RLModule (eval mode) from ``CHECKPOINT/learner_group/learner/rl_module/<module_id>``."""
+def load_module(checkpoint: str | Path, module_id: str | None = None):
+    """A bare RLModule (eval mode) from ``CHECKPOINT/learner_group/learner/rl_module/<module_id>``.
+
+    Default module: ``shared`` (per-agent view), else ``default_policy`` (joint view).
+    """
     import torch  # noqa: F401  (RLModule restore needs torch loaded)
     from ray.rllib.core.rl_module.rl_module import RLModule
 
+    if module_id is None:
+        root = Path(checkpoint, *MODULE_SUBDIR.parts[:-1])
+        module_id = "shared" if (root / "shared").is_dir() or not (root / "default_policy").is_dir() else "default_policy"
     module_dir = Path(checkpoint, *MODULE_SUBDIR.parts[:-1], module_id)
     if not module_dir.is_dir():
         raise ConfigError(f"{checkpoint}: no policy module {module_id!r} (missing {module_dir})")
@@ -91,14 +97,19 @@ class ModulePolicy:
         obs = torch.from_numpy(np.array(core.obs, dtype=np.float32))
         n = obs.shape[0]
         batch: dict[str, Any] = {}
+        comm = getattr(self.module, "actor_type", "local") == "comm"
         if self.use_lstm:
             if core.t == 0 or self._state is None:
                 init = self.module.get_initial_state()
                 self._state = {k: torch.from_numpy(v).unsqueeze(0).repeat(n, 1, 1) for k, v in init.items()}
             batch[Columns.OBS] = {"obs": obs.unsqueeze(1)}
+            if comm:  # messages: the actor reads its neighbours' rows of the state
+                batch[Columns.OBS]["state"] = obs.unsqueeze(0).expand(n, n, -1).unsqueeze(1)
             batch[Columns.STATE_IN] = self._state
         else:
             batch[Columns.OBS] = {"obs": obs}
+            if comm:
+                batch[Columns.OBS]["state"] = obs.unsqueeze(0).expand(n, n, -1)
         with torch.no_grad():
             out = self.module.forward_inference(batch)
         logits = out[Columns.ACTION_DIST_INPUTS].reshape(n, -1)

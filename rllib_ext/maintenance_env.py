@@ -165,3 +165,69 @@ def module_model_config(env_config: MaintenanceConfig) -> dict[str, Any]:
         "obs_dim": core.obs_dim,
         "edge_index": core.edge_index.tolist(),
     }
+
+
+JOINT_ENV_NAME = "coopmarl_maintenance_joint"
+
+
+class MaintenanceJointEnv(gym.Env):
+    """The fast path: the whole network as ONE RLlib agent (single-agent gymnasium env).
+
+    Observation ``[N, F]``: row ``i`` is asset ``i``'s local observation (so the
+    array is also the global state). Action ``MultiDiscrete([7] * N)``: one
+    action per asset, produced by the shared actor applied row by row
+    (:class:`rllib_ext.modules.maintenance.JointMaintenanceActorCritic`).
+    Reward: the shared global reward (times ``reward_scale``).
+
+    With a shared reward and a centralised critic the A2C policy gradient of
+    the joint policy (log-probability summed over assets) equals the
+    per-agent one summed over agents; RLlib's per-sample overhead is paid once
+    per network step instead of once per asset. Not for IAC (per-agent values).
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, config: dict[str, Any] | None = None):
+        fields = dict(config or {})
+        self.reward_scale = float(fields.pop("reward_scale", 1.0))
+        fields.pop("local_only", None)
+        for key in ("_fault_injection_step", "_fault_injection_marker"):  # per-agent view only
+            fields.pop(key, None)
+        self.env_config = from_mapping(MaintenanceConfig, fields)
+        self.core = MaintenanceCore(self.env_config)
+        n, f = self.env_config.num_assets, self.core.obs_dim
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n, f), np.float32)
+        self.action_space = gym.spaces.MultiDiscrete([NUM_ACTIONS] * n)
+        self._seed_rng = np.random.default_rng()
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self._seed_rng = np.random.default_rng(seed)
+        self.core.reset(int(self._seed_rng.integers(2**31)))
+        self._availability = 0.0
+        self._requests = 0
+        self._served = 0
+        return self.core.obs.copy(), {}
+
+    def step(self, action):
+        core = self.core
+        reward = core.step(np.asarray(action, dtype=np.int64)) * self.reward_scale
+        self._availability += core.last_availability
+        self._requests += int(np.count_nonzero(core.requested))
+        self._served += int(np.count_nonzero(core.served))
+        info = {}
+        done = core.done
+        if done:
+            steps = core.t
+            info = {"availability": self._availability / steps,
+                    "maintenance_frequency": self._requests / steps,
+                    "completed_operations": self._served / steps}
+        return core.obs.copy(), reward, False, done, info
+
+
+def register_joint() -> str:
+    from ray.tune.registry import register_env
+
+    register_env(JOINT_ENV_NAME, lambda config: MaintenanceJointEnv(config))
+    return JOINT_ENV_NAME

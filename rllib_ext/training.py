@@ -145,6 +145,11 @@ class TrainingSection:
     """Vectorised sub-envs per EnvRunner."""
     num_cpus_for_main_process: int = 1
     """CPUs reserved for the trial's main process (driver + local learner)."""
+    agent_view: Literal["per_agent", "joint"] = "per_agent"
+    """``per_agent``: one RLlib agent per asset sharing one module (the default).
+    ``joint``: the fast path, the whole network as one RLlib agent whose action is
+    one action per asset from the same shared actor (same A2C gradient with a
+    shared reward and centralised critic; not for IAC or the LSTM actor)."""
     checkpoint_every: int = 10
     """Checkpoint every N iterations (and always at the end)."""
     keep_checkpoints: int = 3
@@ -335,8 +340,16 @@ def build_maintenance_config(experiment: exp_mod.Experiment):
     from rllib_ext.maintenance_env import module_model_config, register
     from rllib_ext.modules.maintenance import MaintenanceActorCritic
 
+    from rllib_ext.maintenance_env import register_joint
+    from rllib_ext.modules.maintenance import JointMaintenanceActorCritic
+
     algo, model, training = sections(experiment)
-    env_name = register()
+    joint = training.agent_view == "joint"
+    if joint and model.critic == "iac":
+        raise ConfigError("training.agent_view: 'joint' needs a centralised critic (model.critic maac|convmaac), not iac")
+    if joint and model.use_lstm:
+        raise ConfigError("training.agent_view: 'joint' does not support model.use_lstm yet")
+    env_name = register_joint() if joint else register()
     algo_class, config_class = ALGORITHMS[algo.name]
     env_config = experiment.env.config
     model_config = module_model_config(env_config) | {
@@ -367,10 +380,6 @@ def build_maintenance_config(experiment: exp_mod.Experiment):
         )
         .resources(num_cpus_for_main_process=training.num_cpus_for_main_process)
         .learners(num_learners=0, learner_config_dict={"actor_lr": algo.actor_lr, "critic_lr": algo.critic_lr})
-        .multi_agent(policies={"shared"}, policy_mapping_fn=_shared_policy)
-        # A single RLModuleSpec (not a MultiRLModuleSpec) so that RLlib builds the
-        # EnvRunners' copy with inference_only=True, i.e. without the critic.
-        .rl_module(rl_module_spec=RLModuleSpec(module_class=MaintenanceActorCritic, model_config=model_config))
         .training(
             gamma=algo.gamma,
             lambda_=algo.lambda_,
@@ -389,6 +398,13 @@ def build_maintenance_config(experiment: exp_mod.Experiment):
         .callbacks(MaintenanceMetrics)
         .debugging(seed=training.seed)
     )
+    if not joint:
+        config.multi_agent(policies={"shared"}, policy_mapping_fn=_shared_policy)
+    # A single RLModuleSpec (not a MultiRLModuleSpec) so that RLlib builds the
+    # EnvRunners' copy with inference_only=True, i.e. without the critic.
+    config.rl_module(rl_module_spec=RLModuleSpec(
+        module_class=JointMaintenanceActorCritic if joint else MaintenanceActorCritic,
+        model_config=model_config))
     apply_fault_tolerance(config, training)
     return config
 

@@ -212,7 +212,9 @@ class MaintenanceActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
         if self.use_lstm:
             self.actor_lstm = nn.LSTM(feat, self.lstm_cell_size, num_layers=2, batch_first=True)
             feat = self.lstm_cell_size
-        self.pi = nn.Linear(feat, self.action_space.n)
+        space = self.action_space
+        n_actions = int(space.n) if hasattr(space, "n") else int(space.nvec.reshape(-1)[0])  # joint: MultiDiscrete
+        self.pi = nn.Linear(feat, n_actions)
 
         # ---- critic (learner only)
         if not self.inference_only:
@@ -295,3 +297,93 @@ class MaintenanceActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
 
     def get_non_inference_attributes(self) -> list[str]:
         return ["critic"]
+
+
+class IndependentCategoricals:
+    """Product of per-asset categoricals over logits ``[..., N, A]`` (the joint policy).
+
+    ``logp``/``entropy``/``kl`` sum over assets; one vectorised torch
+    Categorical replaces RLlib's per-component Python loop (TorchMultiCategorical).
+    """
+
+    def __init__(self, logits: torch.Tensor):
+        self.logits = logits
+        self.dist = torch.distributions.Categorical(logits=logits, validate_args=False)
+
+    @classmethod
+    def from_logits(cls, logits: torch.Tensor, **kwargs) -> "IndependentCategoricals":
+        return cls(logits)
+
+    def sample(self, *, sample_shape=()) -> torch.Tensor:
+        return self.dist.sample(sample_shape)
+
+    def rsample(self, *, sample_shape=()):
+        raise NotImplementedError("IndependentCategoricals has no reparameterised sample")
+
+    def logp(self, value: torch.Tensor, **kwargs) -> torch.Tensor:
+        return self.dist.log_prob(value.long()).sum(-1)
+
+    def entropy(self) -> torch.Tensor:
+        return self.dist.entropy().sum(-1)
+
+    def kl(self, other: "IndependentCategoricals") -> torch.Tensor:
+        return torch.distributions.kl_divergence(self.dist, other.dist).sum(-1)
+
+    def sample_and_logp(self, *, sample_shape=()):
+        s = self.sample(sample_shape=sample_shape)
+        return s, self.logp(s)
+
+    def to_deterministic(self):
+        from ray.rllib.core.distribution.torch.torch_distribution import TorchDeterministic
+
+        return TorchDeterministic(loc=self.logits.argmax(-1))
+
+    @staticmethod
+    def required_input_dim(space, **kwargs) -> int:
+        return int(np.sum(space.nvec))
+
+
+class JointMaintenanceActorCritic(MaintenanceActorCritic):
+    """The same actor and critic on the joint view: observation ``[B, N, F]``, actions ``[B, N]``.
+
+    The shared actor is applied to every row (asset); the critic reads the
+    array as the global state. A Dict observation (``{"obs": [.., F], ...}``)
+    falls back to the per-agent behaviour, so evaluation and export drive it
+    exactly like :class:`MaintenanceActorCritic`.
+    """
+
+    def setup(self) -> None:
+        if self.model_config.get("critic") == "iac":
+            raise ValueError("model.critic: 'iac' has per-agent values; use training.agent_view: per_agent")
+        if self.model_config.get("use_lstm"):
+            raise ValueError("model.use_lstm: not supported with training.agent_view: joint yet")
+        super().setup()
+
+    def _as_dict(self, batch: dict[str, Any]) -> dict[str, Any]:
+        obs = batch[Columns.OBS]
+        if isinstance(obs, dict):
+            return batch
+        joint = dict(batch)
+        state = obs
+        if self.actor_type == "comm":  # every row attends over the whole network state
+            state = obs.unsqueeze(-3).expand(*obs.shape[:-2], obs.shape[-2], *obs.shape[-2:])
+        joint[Columns.OBS] = {"obs": obs, "state": state, "_joint": True}
+        return joint
+
+    def _forward(self, batch: dict[str, Any], **kwargs) -> dict[str, Any]:
+        return super()._forward(self._as_dict(batch), **kwargs)
+
+    def compute_values(self, batch: dict[str, Any], embeddings: Any = None) -> torch.Tensor:
+        obs = batch[Columns.OBS]
+        if isinstance(obs, dict):
+            return super().compute_values(batch, embeddings)
+        return super().compute_values({Columns.OBS: {"obs": obs, "state": obs}}, embeddings)
+
+    def get_train_action_dist_cls(self):
+        return IndependentCategoricals
+
+    def get_exploration_action_dist_cls(self):
+        return IndependentCategoricals
+
+    def get_inference_action_dist_cls(self):
+        return IndependentCategoricals

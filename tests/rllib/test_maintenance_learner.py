@@ -80,3 +80,48 @@ def test_lambda_zero_gives_the_one_step_td_advantage():
     gae = compute_value_targets(values, rewards, terminateds, truncateds, gamma=gamma, lambda_=0.95) - values
     assert not np.allclose(gae[:4], expected)
     assert tr.AlgorithmSection(name="a2c").lambda_ == 0.0
+
+
+def test_joint_fast_path_gives_the_per_agent_gradient():
+    """Shared reward + centralised critic: joint-view actor gradient = N x per-agent gradient, critic's equal."""
+    from rllib_ext.maintenance_env import MaintenanceJointEnv
+
+    raw = {"env": {"name": "maintenance", "config": {"topology": "star"}},
+           "algorithm": {"name": "a2c", "train_batch_size": 40, "entropy_coeff": 0.05},
+           "model": {"critic": "convmaac", "actor_hidden": [16, 16], "critic_hidden": [16, 16], "gcn_hidden": 8}}
+    per_cfg = tr.build_algorithm_config(validate(raw))
+    joint_raw = dict(raw, training={"agent_view": "joint"})
+    joint_cfg = tr.build_algorithm_config(validate(joint_raw))
+    per = per_cfg.build_learner(env=MaintenanceMultiAgentEnv({"topology": "star"}))
+    per.build()
+    joint = joint_cfg.build_learner(env=MaintenanceJointEnv({"topology": "star"}))
+    joint.build()
+    m_per, m_joint = per.module["shared"], joint.module["default_policy"]
+    m_joint.load_state_dict(m_per.state_dict())
+
+    torch.manual_seed(3)
+    b, n = 5, 9
+    states = torch.randn(b, n, 18)
+    actions = torch.randint(0, 7, (b, n))
+    adv, targets = torch.randn(b), torch.randn(b)
+    per_batch = {
+        Columns.OBS: {"obs": states.reshape(b * n, 18), "state": states.repeat_interleave(n, dim=0)},
+        Columns.ACTIONS: actions.reshape(-1),
+        Postprocessing.ADVANTAGES: adv.repeat_interleave(n),
+        Postprocessing.VALUE_TARGETS: targets.repeat_interleave(n),
+    }
+    joint_batch = {Columns.OBS: states, Columns.ACTIONS: actions,
+                   Postprocessing.ADVANTAGES: adv, Postprocessing.VALUE_TARGETS: targets}
+
+    def grads(learner, module, module_id, config, batch):
+        module.zero_grad()
+        loss = learner.compute_loss_for_module(module_id=module_id, config=config, batch=batch,
+                                               fwd_out=module.forward_train(batch))
+        loss.backward()
+        return {k: p.grad.clone() for k, p in module.named_parameters()}
+
+    g_per = grads(per, m_per, "shared", per_cfg, per_batch)
+    g_joint = grads(joint, m_joint, "default_policy", joint_cfg, joint_batch)
+    for name, g in g_per.items():
+        expected = g if name.startswith("critic") else n * g
+        assert torch.allclose(g_joint[name], expected, atol=1e-5, rtol=1e-4), name
