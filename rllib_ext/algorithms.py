@@ -7,8 +7,10 @@ batch). They differ in the loss:
 
 * :class:`CoopPPO`: RLlib's clipped-surrogate PPO loss (MAPPO-style updates
   when the module has a centralised critic).
-* :class:`A2C`: ``-log pi(a|o) A + c_v (V - V_target)^2 - c_H H(pi)``, one
-  gradient step per batch (thesis eq. 3.9-3.10), no ratio or clipping.
+* :class:`A2C`: ``-log pi(a|o) A + c_v (V - V_target)^2 - c_H H(pi)`` (thesis
+  eq. 3.9-3.10), no ratio or clipping, one pass over each fresh batch: one
+  gradient step by default, or several sequential steps when
+  ``algorithm.minibatch_size`` is smaller than the batch.
 
 Both learners give the actor and the critic separate Adam optimizers with
 their own learning rates (thesis Table 3.5: actor 1e-4, critic 5e-4); RLlib
@@ -134,7 +136,7 @@ class CoopPPO(PPO):
 
 
 class A2CConfig(CoopPPOConfig):
-    """A2C: one full-batch gradient step per iteration, no ratio clipping."""
+    """A2C: one pass (``num_epochs = 1``) over each fresh batch, no ratio clipping."""
 
     def __init__(self, algo_class=None):
         super().__init__(algo_class=algo_class or A2C)

@@ -1,7 +1,7 @@
 # convMAAC: GCN centralised critic over the network graph (thesis eq. 3.7).
 # Topology: star (8 base stations behind 1 router). Update: A2C (thesis Algorithm 3, one-step TD advantage).
-# Learning rates are ours (tuned on this machine: 1e-3 / 3e-3 with 400-step batches, i.e. an
-# update every 4 episodes); the thesis's Table 3.5 values (1e-4 / 5e-4) are the section defaults.
+# Learning rates are ours (tuned on this machine: 1e-3 / 3e-3, 400-env-step batches taken in
+# 400-agent-step minibatches); the thesis's Table 3.5 values (1e-4 / 5e-4) are the section defaults.
 # Fields: envs.maintenance.MaintenanceConfig (env.config), rllib_ext.training sections.
 env:
   name: maintenance
@@ -13,6 +13,7 @@ algorithm:
   grad_clip: 1.0
   entropy_coeff: 0.01
   train_batch_size: 400
+  minibatch_size: 400     # agent steps: about 9 sequential A2C steps per 400-env-step batch
 model:
   critic: convmaac
   actor: local

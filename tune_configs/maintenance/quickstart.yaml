@@ -9,6 +9,7 @@ algorithm:
   actor_lr: 1.0e-3
   critic_lr: 3.0e-3
   train_batch_size: 400
+  minibatch_size: 400     # agent steps: about 9 sequential A2C steps per 400-env-step batch
 model:
   critic: convmaac
 training:

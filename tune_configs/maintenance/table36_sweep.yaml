@@ -1,5 +1,5 @@
 # The Table 3.6 reproduction: MAAC, convMAAC and IAC on both topologies, 3 seeds each,
-# A2C updates, 150 iterations x 400 env steps (= 600 episodes) per trial.
+# A2C updates, 80 iterations x 400 env steps (= 320 episodes) per trial.
 # Run:  coopmarl tune tune_configs/maintenance/table36_sweep.yaml
 # then: python benchmarks/maintenance_learning.py EXPERIMENT_DIR
 env:
@@ -12,10 +12,11 @@ algorithm:
   grad_clip: 1.0
   entropy_coeff: 0.01
   train_batch_size: 400
+  minibatch_size: 400     # agent steps: about 9 sequential A2C steps per 400-env-step batch
 model:
   critic: convmaac
 training:
-  iterations: 150
+  iterations: 80
   num_env_runners: 0
   num_envs_per_env_runner: 4
   checkpoint_every: 25
