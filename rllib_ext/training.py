@@ -158,8 +158,10 @@ class TrainingSection:
     """Checkpoint every N iterations (and always at the end)."""
     keep_checkpoints: int = 3
     """Keep the best K checkpoints by ``checkpoint_metric``."""
-    checkpoint_metric: str = "env_runners/availability"
-    """Result key (``/``-separated) that ranks checkpoints; higher is better."""
+    checkpoint_metric: str = "env_runners/episode_return_mean"
+    """Result key (``/``-separated) that ranks checkpoints; higher is better. The
+    default is the (sampled) return, which the reward trades off between
+    availability and maintenance cost; availability alone favours over-maintaining."""
     output_dir: str = "results"
     """Where experiment directories go (relative to the working directory)."""
     name: Optional[str] = None
@@ -220,8 +222,8 @@ class TuneSection:
     (e.g. ``{training.seed: [0, 1, 2], algorithm.actor_lr: [1.0e-4, 3.0e-4]}``)."""
     max_concurrent_trials: Optional[int] = None
     """Trials run at once; default: as many as the cluster's CPUs fit."""
-    metric: str = "env_runners/availability"
-    """Result key used to pick the best trial."""
+    metric: str = "env_runners/episode_return_mean"
+    """Result key used to pick the best trial (default: the return, the RL objective)."""
     mode: Literal["max", "min"] = "max"
     """Whether ``metric`` is maximised or minimised."""
 
