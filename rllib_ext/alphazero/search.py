@@ -42,6 +42,23 @@ def _no_evaluator(core, actions):  # the batched tree never calls the per-leaf e
     raise RuntimeError("NetworkTree evaluates leaves through search(), not through Tree.evaluator")
 
 
+def searched_actions(core: BinPackCore) -> list[int]:
+    """``core.search_actions()`` derived from the cached ``legal_actions()`` (one legal-move pass per leaf).
+
+    Keeps the lowest-index unplaced item of each (height, duration) shape, as
+    :meth:`BinPackCore.search_actions` does; the leaf's mask reuses the same pass.
+    """
+    keep, seen = set(), set()
+    for i in range(core.n):
+        if (core.remaining >> i) & 1:
+            shape = (core.heights[i], core.durations[i])
+            if shape not in seen:
+                seen.add(shape)
+                keep.add(i)
+    width = core.bin_width
+    return [a for a in core.legal_actions() if a // width in keep]
+
+
 class NetworkTree(Tree):
     """A :class:`~envs.binpack.mcts.Tree` whose leaves are valued in batches (see module doc)."""
 
@@ -99,7 +116,7 @@ class NetworkTree(Tree):
     def _open(self, path: list[tuple[Node, int]], node: Node) -> bool:
         core = self.core
         core.set_state(node.state)
-        actions = core.search_actions() if self.config.dedupe_items else list(core.legal_actions())
+        actions = searched_actions(core) if self.config.dedupe_items else list(core.legal_actions())
         node.actions = actions
         if not actions:
             node.terminal = True

@@ -1,0 +1,183 @@
+"""AlphaZero network, loss and search: shapes, exact masking, eq. 3.3 by hand, batched vs one-game search."""
+
+import math
+import random
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from ray.rllib.core.columns import Columns
+
+from envs.binpack import BinPackConfig, BinPackCore, BinPackInstance, MCTSConfig
+from rllib_ext.alphazero.learner import alphazero_loss
+from rllib_ext.alphazero.network import PolicyValueModule, PolicyValueNet
+from rllib_ext.alphazero.ranked_reward import RankedReward
+from rllib_ext.alphazero.search import NetworkTree, play, searched_actions
+
+SMALL = {"channels": [8, 8], "blocks_per_stage": 1, "hidden": 32}
+#: A 6 x 6 bin with 5 items keeps the search tests fast.
+TINY = BinPackConfig(bin_height=6, bin_width=6, num_items=5, optimum_low=2, optimum_high=6)
+
+
+def make_module(config=BinPackConfig(), **model):
+    import envs.binpack as bp
+
+    env = bp.BinPackEnv(config)
+    return PolicyValueModule(observation_space=env.observation_space, action_space=env.action_space,
+                             model_config={**SMALL, **model}), env
+
+
+def core_inputs(seeds, config=BinPackConfig()):
+    cores, obs, masks = [], [], []
+    for s in seeds:
+        core = BinPackCore(config)
+        core.reset(s)
+        rng = random.Random(s)
+        for _ in range(s % 4):  # a few random moves so masks differ
+            core.apply(rng.choice(core.legal_actions()))
+        cores.append(core)
+        obs.append(core.observation())
+        masks.append(core.action_mask().astype(np.float32))
+    return cores, np.stack(obs), np.stack(masks)
+
+
+@pytest.mark.parametrize("batch", [1, 7])
+def test_module_shapes_and_illegal_moves_get_exactly_zero_prior(batch):
+    torch.manual_seed(0)
+    module, env = make_module()
+    _, obs, masks = core_inputs(range(batch))
+    out = module.forward_train({Columns.OBS: torch.from_numpy(obs), "action_mask": torch.from_numpy(masks)})
+    assert out[Columns.ACTION_DIST_INPUTS].shape == (batch, env.action_space.n)
+    assert out[Columns.VF_PREDS].shape == (batch,)
+    assert torch.all(out[Columns.VF_PREDS].abs() <= 1.0)
+    priors, values = module.predict(obs, masks)
+    assert priors.shape == (batch, 150) and values.shape == (batch,)
+    assert np.all(priors[masks == 0] == 0.0)  # exactly zero, not just small
+    assert np.all(priors[masks == 1] > 0.0)
+    np.testing.assert_allclose(priors.sum(-1), 1.0, rtol=1e-5)
+
+
+def test_network_size_follows_the_config_and_is_traceable_for_export():
+    module, _ = make_module(channels=[16, 32, 32], blocks_per_stage=2, hidden=256)
+    n_params = sum(p.numel() for p in module.net.parameters())
+    small, _ = make_module()
+    assert n_params > 10 * sum(p.numel() for p in small.net.parameters())
+    _, obs, masks = core_inputs(range(3))
+    obs_t, masks_t = torch.from_numpy(obs), torch.from_numpy(masks)
+    traced = torch.jit.trace(module.net.eval(), (obs_t, masks_t))
+    for a, b in zip(traced(obs_t, masks_t), module.net(obs_t, masks_t)):
+        torch.testing.assert_close(a, b)
+
+
+def test_loss_on_a_hand_case():
+    # sample 1: logits (0, 0, ln 2) -> pi = (1/4, 1/4, 1/2); pi_hat = (1/2, 0, 1/2): CE = 1.5 ln 2
+    # sample 2: action 0 illegal -> pi = (0, 1/2, 1/2); pi_hat = (0, 1, 0): CE = ln 2
+    net = PolicyValueNet(1, 1, 1, 3, channels=(1,), blocks_per_stage=0, hidden=1)
+    masks = torch.tensor([[1.0, 1.0, 1.0], [0.0, 1.0, 1.0]])
+    raw = torch.tensor([[0.0, 0.0, math.log(2.0)], [5.0, 0.0, 0.0]])
+    logits = raw + torch.clamp(torch.log(masks), min=-1e9)  # the network's masking
+    pi_hat = torch.tensor([[0.5, 0.0, 0.5], [0.0, 1.0, 0.0]])
+    values, z = torch.tensor([0.5, -0.5]), torch.tensor([1.0, 1.0])
+    value_loss, policy_loss = alphazero_loss(logits, values, pi_hat, z)
+    assert value_loss.item() == pytest.approx((0.25 + 2.25) / 2)
+    assert policy_loss.item() == pytest.approx(1.25 * math.log(2.0), rel=1e-6)
+    assert net is not None
+
+
+def test_loss_gradient_moves_value_towards_z_and_policy_towards_visits():
+    torch.manual_seed(0)
+    module, _ = make_module(TINY)
+    _, obs, masks = core_inputs(range(4), TINY)
+    pi_hat = torch.from_numpy(np.where(np.arange(masks.shape[1]) == np.argmax(masks, -1)[:, None], 1.0, 0.0).astype(np.float32))
+    z = torch.ones(4)
+    opt = torch.optim.Adam(module.parameters(), lr=1e-2)
+    batch = {Columns.OBS: torch.from_numpy(obs), "action_mask": torch.from_numpy(masks)}
+    first = None
+    for _ in range(30):
+        out = module.forward_train(batch)
+        v_loss, p_loss = alphazero_loss(out[Columns.ACTION_DIST_INPUTS], out[Columns.VF_PREDS], pi_hat, z)
+        first = first if first is not None else (v_loss.item(), p_loss.item())
+        opt.zero_grad()
+        (v_loss + p_loss).backward()
+        opt.step()
+    assert v_loss.item() < 0.5 * first[0] and p_loss.item() < 0.5 * first[1]
+
+
+def uniform_evaluator(calls):
+    def evaluate(obs, masks):
+        calls.append(len(obs))
+        return masks / masks.sum(-1, keepdims=True), np.zeros(len(obs))
+    return evaluate
+
+
+def test_searched_actions_match_the_core_dedupe():
+    core = BinPackCore(BinPackConfig())
+    rng = random.Random(0)
+    for seed in range(40):
+        core.reset(seed)
+        while not core.done:
+            assert searched_actions(core) == core.search_actions()
+            core.apply(rng.choice(core.legal_actions()))
+
+
+def test_search_finds_the_optimum_of_a_tiny_instance():
+    # four 1-high items of durations 3, 1, 2, 2 fill a 2 x 4 rectangle (rows 3+1 and 2+2); most orders need height 3
+    config = BinPackConfig(bin_height=4, bin_width=4, num_items=4, optimum_low=2, optimum_high=2)
+    instance = BinPackInstance(heights=(1, 1, 1, 1), durations=(3, 1, 2, 2), optimum=2)
+    core = BinPackCore(config)
+    core.load(instance)
+    rr = RankedReward(values=[1.0] * 4)  # only an optimal packing ranks +1
+    play([core], MCTSConfig(rule="puct", exploration=1.0), 100, uniform_evaluator([]), rr.expected, True,
+         np.random.default_rng(0))
+    assert core.all_placed and core.height == 2 and core.final_reward() == 1.0
+
+
+def test_lockstep_batching_does_not_change_the_search():
+    torch.manual_seed(1)
+    module, _ = make_module(TINY)
+    config = TINY
+    rr = RankedReward(values=[0.6, 0.8, 1.0, 0.7])
+    search = MCTSConfig(rule="puct", exploration=1.0)
+
+    def run(seeds):
+        cores = []
+        for s in seeds:
+            c = BinPackCore(config)
+            c.reset(s)
+            cores.append(c)
+        visits = {i: [] for i in range(len(seeds))}
+        play(cores, search, 12, module.predict, rr.expected, True, np.random.default_rng(0),
+             on_move=lambda i, o, m, pi: visits[i].append(pi))
+        return [c.get_state() for c in cores], visits
+
+    together, v_together = run([11, 12, 13])
+    for k, s in enumerate([11, 12, 13]):
+        alone, v_alone = run([s])
+        assert alone[0] == together[k]
+        for a, b in zip(v_alone[0], v_together[k]):
+            np.testing.assert_allclose(a, b, atol=1e-6)
+
+
+def test_visit_distributions_are_valid_and_calls_are_batched():
+    config = TINY
+    cores = []
+    for s in range(6):
+        c = BinPackCore(config)
+        c.reset(s)
+        cores.append(c)
+    samples, calls = [], []
+    play(cores, MCTSConfig(rule="puct", exploration=1.0), 40, uniform_evaluator(calls), lambda r: 2 * r - 1,
+         False, np.random.default_rng(0), on_move=lambda i, o, m, pi: samples.append((o, m, pi)))
+    assert max(calls) == 6 and sum(calls) > len(calls)  # several games per network call
+    for obs, mask, pi in samples:
+        assert obs.shape == (6, 6, 6)
+        assert pi.sum() == pytest.approx(1.0, abs=1e-5) and np.all(pi >= 0)
+        assert np.all(pi[mask == 0] == 0)
+
+
+def test_network_tree_rejects_uct():
+    core = BinPackCore(BinPackConfig())
+    core.reset(0)
+    with pytest.raises(ValueError, match="rule"):
+        NetworkTree(core, MCTSConfig(rule="uct"), lambda r: r)
