@@ -199,12 +199,13 @@ def build_binpack_config(experiment) -> AlphaZeroConfig:
     if "model" in experiment.raw:
         raise ConfigError("model: not used by algorithm alphazero; set the network with algorithm.channels, "
                           "algorithm.blocks_per_stage and algorithm.hidden")
-    known = ("env_runners/mean_reward", "env_runners/optimality_ratio", "env_runners/utilisation")
+    # episode_return_mean is the same number as mean_reward here (the only reward is the terminal r)
+    known = ("env_runners/episode_return_mean", "env_runners/mean_reward", "env_runners/optimality_ratio",
+             "env_runners/utilisation")
     if training.checkpoint_metric.startswith("env_runners/") and training.checkpoint_metric not in known:
         raise ConfigError(f"training.checkpoint_metric: {training.checkpoint_metric!r} is not reported by binpack "
                           f"self-play; use one of {list(known)}")
-    tune_raw = experiment.raw.get("tune") or {}
-    tune_metric = tune_raw.get("metric") if isinstance(tune_raw, dict) else None
+    tune_metric = getattr(experiment.sections.get("tune"), "metric", None)
     if tune_metric is not None and tune_metric.startswith("env_runners/") and tune_metric not in known:
         raise ConfigError(f"tune.metric: {tune_metric!r} is not reported by binpack self-play; use one of {list(known)}")
     register_env(ENV_NAME, env_creator)

@@ -3,7 +3,6 @@
 import math
 import random
 
-import gymnasium as gym
 import numpy as np
 import pytest
 import torch
@@ -11,7 +10,7 @@ from ray.rllib.core.columns import Columns
 
 from envs.binpack import BinPackConfig, BinPackCore, BinPackInstance, MCTSConfig
 from rllib_ext.alphazero.learner import alphazero_loss
-from rllib_ext.alphazero.network import PolicyValueModule, PolicyValueNet
+from rllib_ext.alphazero.network import PolicyValueModule
 from rllib_ext.alphazero.ranked_reward import RankedReward
 from rllib_ext.alphazero.search import NetworkTree, play, searched_actions
 
@@ -73,7 +72,6 @@ def test_network_size_follows_the_config_and_is_traceable_for_export():
 def test_loss_on_a_hand_case():
     # sample 1: logits (0, 0, ln 2) -> pi = (1/4, 1/4, 1/2); pi_hat = (1/2, 0, 1/2): CE = 1.5 ln 2
     # sample 2: action 0 illegal -> pi = (0, 1/2, 1/2); pi_hat = (0, 1, 0): CE = ln 2
-    net = PolicyValueNet(1, 1, 1, 3, channels=(1,), blocks_per_stage=0, hidden=1)
     masks = torch.tensor([[1.0, 1.0, 1.0], [0.0, 1.0, 1.0]])
     raw = torch.tensor([[0.0, 0.0, math.log(2.0)], [5.0, 0.0, 0.0]])
     logits = raw + torch.clamp(torch.log(masks), min=-1e9)  # the network's masking
@@ -82,7 +80,6 @@ def test_loss_on_a_hand_case():
     value_loss, policy_loss = alphazero_loss(logits, values, pi_hat, z)
     assert value_loss.item() == pytest.approx((0.25 + 2.25) / 2)
     assert policy_loss.item() == pytest.approx(1.25 * math.log(2.0), rel=1e-6)
-    assert net is not None
 
 
 def test_loss_gradient_moves_value_towards_z_and_policy_towards_visits():
