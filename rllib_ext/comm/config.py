@@ -3,7 +3,7 @@
 Pure dataclass (no ray, no torch) so that validating a YAML stays cheap.
 Defaults are the author's (SPEC.md Domain 4): batch 32, Adam 3e-4, clip 1.0,
 speaker ``0.1 * PS`` with ``PS = -(32 H(pi_bar) - 0.3 sum (H - 1.0)^2)``,
-listener ``0.01 PL + 0.001 CE - 0.03 sum H``, heads 1024 wide.
+listener ``0.01 PL + 0.001 CE - 0.03 mean H``, heads 1024 wide.
 """
 
 from __future__ import annotations
@@ -31,6 +31,10 @@ class EcclesSection:
     updates_per_iteration: Optional[int] = None
     """Gradient steps per training iteration; default one epoch, i.e.
     ceil(|train split| / batch_size) (an epoch is the unit of the entropy schedule)."""
+    reward_baseline: Literal["none", "batch_mean"] = "none"
+    """REINFORCE baseline subtracted from the +1/-1 rewards: ``none`` (the author's
+    code) or ``batch_mean`` (each agent's mean reward over its batch; lowers the
+    variance of the policy gradient, not its expectation up to O(1/B))."""
     ps_coeff: float = 0.1
     """Weight of the positive-signalling term in the speaker loss."""
     entropy_weight: float = 32.0
@@ -51,7 +55,7 @@ class EcclesSection:
     ce_coeff: float = 0.001
     """Weight of the cross-entropy that trains the listener's message-free pass."""
     listener_entropy_coeff: float = 0.03
-    """Weight of the listener's policy-entropy bonus (sum over the batch)."""
+    """Weight of the listener's policy-entropy bonus (batch mean, as in the author's code)."""
     eval_games: int = 1000
     """Greedy games per split for the per-iteration accuracy and protocol metrics."""
     torch_threads: int = 1
@@ -76,7 +80,7 @@ class EcclesSection:
 
     def learner_config(self) -> dict:
         """The loss settings the Learner reads (``learner_config_dict``)."""
-        keys = ("ps_coeff", "entropy_weight", "entropy_target_weight", "entropy_target", "entropy_schedule",
+        keys = ("reward_baseline", "ps_coeff", "entropy_weight", "entropy_target_weight", "entropy_target", "entropy_schedule",
                 "entropy_schedule_epochs", "pl_coeff", "ce_coeff", "listener_entropy_coeff")
         return {k: getattr(self, k) for k in keys}
 

@@ -10,9 +10,10 @@ speaker::
 listener::
 
     L_l = -sum_i log pi_l(a_i|o_i, m_i) r_i + pl_coeff * L_pl + ce_coeff * L_ce
-          - entropy_coeff * sum_i H(pi_l(.|o_i, m_i))
+          - entropy_coeff * mean_i H(pi_l(.|o_i, m_i))
 
-(:mod:`rllib_ext.comm.biases` has each term). The message reaches the
+(:mod:`rllib_ext.comm.biases` has each term; all are sums over the batch except
+the listener's entropy bonus, a batch mean, as in the author's code). The message reaches the
 listener as a one-hot observation of a sampled symbol: no gradient crosses
 the channel. ``lambda(t)`` follows the configured schedule in training
 epochs; the driver passes ``t`` in the ``timesteps`` dict of every update
@@ -53,6 +54,8 @@ class EcclesLearner(TorchLearner):
         module = self.module[module_id].unwrapped()
         logits = fwd_out[Columns.ACTION_DIST_INPUTS]
         actions, rewards = batch[Columns.ACTIONS], batch[Columns.REWARDS].float()
+        if c.get("reward_baseline", "none") == "batch_mean":
+            rewards = rewards - rewards.mean()
         policy_loss = biases.reinforce_loss(logits, actions, rewards)
         entropy = biases.categorical_entropy(logits)
         if isinstance(module, ListenerModule):
@@ -60,7 +63,7 @@ class EcclesLearner(TorchLearner):
             pl = biases.positive_listening_loss(logits, free)
             ce = biases.no_message_cross_entropy(logits, free)
             total = (policy_loss + c["pl_coeff"] * pl + c["ce_coeff"] * ce
-                     - c["listener_entropy_coeff"] * entropy.sum())
+                     - c["listener_entropy_coeff"] * entropy.mean())
             self.metrics.log_dict({"policy_loss": policy_loss, "positive_listening_loss": pl,
                                    "no_message_cross_entropy": ce, "entropy": entropy.mean()},
                                   key=module_id, window=1)

@@ -6,6 +6,7 @@ Architecture (SPEC.md Domain 4, facts from the author's code; thesis Fig. 5.3)::
                        -> flatten: features [B, F]
     head input = features (+ one-hot partner id [N]) (+ listener: one-hot message [|M|] and message_received [1])
     head: FC(in -> hidden) -> ReLU -> FC(hidden -> hidden) -> ReLU -> FC(hidden -> out)
+    init: Kaiming-uniform (ReLU gain) on the conv and hidden linear weights (the author's code), PyTorch's default on the output layer
 
 The trunk is sized for the dataset: 28x28 images use unpadded convolutions
 (F = 64 * 4 * 4 = 1024, as in the author's code); images too small for that
@@ -37,23 +38,39 @@ from torch import nn
 NO_MESSAGE_LOGITS = "no_message_logits"
 
 
+def kaiming_init(module: nn.Module, skip_last: bool = False) -> nn.Module:
+    """Kaiming-uniform (ReLU gain) weights on the conv and linear layers (the author's code).
+
+    With PyTorch's default init the features shrink layer by layer until every
+    image gets the same near-uniform message policy, a symmetric point the
+    speaker's biases did not leave in our runs. ``skip_last`` keeps PyTorch's
+    default on the output layer: with Kaiming there too (the author's, with one
+    hidden layer fewer) our 2-hidden-layer listener started almost deterministic
+    and never used the message.
+    """
+    layers = [m for m in module.modules() if isinstance(m, (nn.Conv2d, nn.Linear))]
+    for layer in layers[:-1] if skip_last else layers:
+        nn.init.kaiming_uniform_(layer.weight, nonlinearity="relu")
+    return module
+
+
 def conv_trunk(image_shape: tuple[int, int, int]) -> tuple[nn.Sequential, int]:
     """The CNN trunk for ``image_shape = (1, H, W)`` and its flat feature size."""
     _, h, w = image_shape
     padding = 0 if min(h, w) >= 16 else 2  # unpadded needs ((H - 4) // 2 - 4) // 2 >= 1
-    trunk = nn.Sequential(
+    trunk = kaiming_init(nn.Sequential(
         nn.Conv2d(1, 32, 5, padding=padding), nn.ReLU(), nn.MaxPool2d(2),
         nn.Conv2d(32, 64, 5, padding=padding), nn.ReLU(), nn.MaxPool2d(2),
         nn.Flatten(),
-    )
+    ))
     with torch.no_grad():
         features = int(trunk(torch.zeros(1, *image_shape)).shape[-1])
     return trunk, features
 
 
 def head(in_dim: int, hidden: int, out_dim: int) -> nn.Sequential:
-    return nn.Sequential(nn.Linear(in_dim, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(),
-                         nn.Linear(hidden, out_dim))
+    return kaiming_init(nn.Sequential(nn.Linear(in_dim, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(),
+                                      nn.Linear(hidden, out_dim)), skip_last=True)
 
 
 class CommModule(TorchRLModule):
