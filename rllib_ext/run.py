@@ -58,6 +58,18 @@ def check_reachable(address: str, timeout: float = CONNECT_TIMEOUT_S) -> None:
                           f"start one with cluster/start_head.sh or omit --address for a local Ray") from None
 
 
+def worker_runtime_env() -> dict[str, Any]:
+    """The job's runtime env: a fixed Python hash seed in every Ray worker.
+
+    RLlib iterates over sets of agent ids while sampling, so with Python's
+    per-process hash randomisation two runs with the same ``training.seed``
+    draw their actions in different agent orders and diverge from the first
+    iteration. With ``PYTHONHASHSEED`` fixed (the driver's own value if set,
+    else 0) a seeded CPU run repeats exactly (``coopmarl replay`` relies on it).
+    """
+    return {"env_vars": {"PYTHONHASHSEED": os.environ.get("PYTHONHASHSEED") or "0"}}
+
+
 def start_ray(address: str | None) -> float:
     """Connect to ``address`` (or start a local Ray sized to the machine); returns cluster CPUs."""
     import ray
@@ -68,11 +80,12 @@ def start_ray(address: str | None) -> float:
         os.environ.setdefault("RAY_AUTH_MODE", "token")  # Ray 2.60 heads use token auth
         check_reachable(address)
         try:
-            ray.init(address=address, log_to_driver=False)
+            ray.init(address=address, log_to_driver=False, runtime_env=worker_runtime_env())
         except Exception as err:  # ConnectionError, auth errors, timeouts
             raise ConfigError(f"--address {address!r}: cannot connect to a Ray cluster there ({err})") from None
     else:
-        ray.init(num_cpus=tr.local_cpus(), include_dashboard=False, log_to_driver=False)
+        ray.init(num_cpus=tr.local_cpus(), include_dashboard=False, log_to_driver=False,
+                 runtime_env=worker_runtime_env())
     return float(ray.cluster_resources().get("CPU", 0))
 
 
