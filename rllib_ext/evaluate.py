@@ -64,7 +64,7 @@ def load_module(checkpoint: str | Path, module_id: str | None = None):
     if not module_dir.is_dir():
         raise ConfigError(f"{checkpoint}: no policy module {module_id!r} (missing {module_dir})")
     try:
-        module = RLModule.from_checkpoint(str(module_dir))
+        module = RLModule.from_checkpoint(str(module_dir.resolve()))  # pyarrow needs an absolute path
     except Exception as err:  # pickle/torch errors from a damaged checkpoint
         raise ConfigError(f"{module_dir}: cannot load the policy module ({type(err).__name__}: {err})") from None
     module.eval()
