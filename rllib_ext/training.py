@@ -177,6 +177,11 @@ class TrainingSection:
     """Recreate a failed sub-env inside its EnvRunner instead of restarting the runner."""
     max_trial_failures: int = 0
     """Tune retries a failed trial from its last checkpoint this many times (-1: forever)."""
+    min_env_steps_per_iteration: Optional[int] = None
+    """An iteration keeps sampling until it has this many new env steps (RLlib
+    ``min_sample_timesteps_per_iteration``). Set it to ``algorithm.train_batch_size`` so
+    that an iteration whose EnvRunner died waits for the restarted one instead of
+    reporting an iteration without samples. Default: no minimum."""
     experiment_state_every_s: float = 2.0
     """How often Tune saves the sweep's state (trial statuses) that ``--resume`` reads; a
     driver killed sooner than this after a trial finished would resume that trial."""
@@ -193,6 +198,9 @@ class TrainingSection:
         require(self.env_runner_restart_delay_s >= 0, "env_runner_restart_delay_s", self.env_runner_restart_delay_s,
                 "must be >= 0")
         require(self.max_trial_failures >= -1, "max_trial_failures", self.max_trial_failures, "must be >= -1")
+        if self.min_env_steps_per_iteration is not None:
+            require(self.min_env_steps_per_iteration >= 1, "min_env_steps_per_iteration",
+                    self.min_env_steps_per_iteration, "must be >= 1")
         require(self.experiment_state_every_s > 0, "experiment_state_every_s", self.experiment_state_every_s,
                 "must be > 0")
         if self.fault_injection_step is not None:
@@ -424,6 +432,8 @@ def apply_fault_tolerance(config, training: TrainingSection):
         delay_between_env_runner_restarts_s=training.env_runner_restart_delay_s,
         restart_failed_sub_environments=training.restart_failed_sub_environments,
     )
+    if training.min_env_steps_per_iteration is not None:
+        config.reporting(min_sample_timesteps_per_iteration=training.min_env_steps_per_iteration)
     if training.fault_injection_step is not None:
         # Read (and removed) by the RLlib env wrappers, e.g. rllib_ext.maintenance_env.
         config.env_config = dict(config.env_config) | {
