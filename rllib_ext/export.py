@@ -116,6 +116,10 @@ def export(checkpoint: str | Path, out_dir: str | Path, onnx: bool | None = None
     module, experiment = load_checkpoint(checkpoint)
     if experiment.env.name != "maintenance":
         raise ConfigError(f"{checkpoint}: exporting {experiment.env.name!r} policies is not implemented yet")
+    training = experiment.sections.get("training")
+    if getattr(training, "agent_view", "per_agent") != "per_agent":
+        raise ConfigError(f"{checkpoint}: exporting a training.agent_view: {training.agent_view!r} policy is not "
+                          f"implemented yet (export works for the per-agent view)")
     from envs.common.config import to_mapping
     from envs.maintenance import MaintenanceCore
     from rllib_ext.maintenance_env import MaintenanceMultiAgentEnv

@@ -55,12 +55,13 @@ def dig(row, path):
 
 
 def test_replay_best_trial_reproduces_config_and_first_iterations(sweep):
-    from rllib_ext.lifecycle import load_trials, metric_value
+    from rllib_ext.lifecycle import load_trials, metric_value, sweep_metric
 
     summary, tmp = sweep
     exp_dir = Path(summary["experiment_dir"])
     trials = load_trials(exp_dir)
-    best = max(trials, key=lambda t: metric_value(t.final(), "env_runners/availability"))
+    metric, mode = sweep_metric(exp_dir, trials)
+    best = (max if mode == "max" else min)(trials, key=lambda t: metric_value(t.final(), metric))
     assert Path(summary["best_trial_dir"]) == best.path
 
     out = coopmarl("replay", str(exp_dir), "--trial", "best", "--json")
