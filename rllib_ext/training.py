@@ -58,7 +58,8 @@ class AlgorithmSection:
     joint view. Default: the whole batch, i.e. one gradient step per iteration.
     Smaller values make ``a2c`` take several sequential steps on one batch (the
     tuned maintenance configs use 400 agent steps: about 9 steps per 400-env-step
-    batch, equivalent to ``44`` in the joint view)."""
+    batch, equivalent to ``44`` in the joint view). RLlib requires it to be at
+    most ``train_batch_size``."""
     clip_param: float = 0.2
     """PPO ratio clip (``ppo`` only)."""
     vf_clip_param: float = 1e6
@@ -82,7 +83,8 @@ class AlgorithmSection:
         if self.name == "a2c":
             require(self.num_epochs == 1, "num_epochs", self.num_epochs, "must be 1 for a2c")
         if self.minibatch_size is not None:
-            require(self.minibatch_size >= 1, "minibatch_size", self.minibatch_size, "must be >= 1")
+            require(1 <= self.minibatch_size <= self.train_batch_size, "minibatch_size", self.minibatch_size,
+                    f"must be in [1, train_batch_size={self.train_batch_size}]")
 
     @property
     def lambda_(self) -> float:
@@ -405,8 +407,8 @@ def build_maintenance_config(experiment: exp_mod.Experiment):
             vf_clip_param=algo.vf_clip_param,
             clip_param=algo.clip_param,
             train_batch_size_per_learner=algo.train_batch_size,
-            # default: the whole batch (agent steps = env steps x N in the per-agent view)
-            minibatch_size=algo.minibatch_size or algo.train_batch_size * (1 if joint else env_config.num_assets),
+            # None: no minibatching, the whole batch in one step per epoch
+            minibatch_size=algo.minibatch_size,
             num_epochs=algo.num_epochs,
             use_kl_loss=False,
         )
