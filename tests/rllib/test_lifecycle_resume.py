@@ -1,0 +1,113 @@
+"""A sweep whose driver is SIGKILLed resumes with `coopmarl tune --resume`: finished trials are not rerun."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+pytestmark = pytest.mark.slow
+
+ITERATIONS = 4
+
+
+def trial_rows(trial_dir: Path) -> list[dict]:
+    path = trial_dir / "result.json"
+    rows = []
+    if path.is_file():
+        for line in path.read_text().splitlines():
+            try:
+                rows.append(json.loads(line))
+            except json.JSONDecodeError:
+                break
+    return rows
+
+
+def state_says_terminated(exp_dir: Path) -> int:
+    """How many trials Tune's saved experiment state marks TERMINATED."""
+    best = 0
+    for state in exp_dir.glob("experiment_state-*.json"):
+        try:
+            best = max(best, state.read_text().count('\\"status\\": \\"TERMINATED\\"')
+                       + state.read_text().count('"status": "TERMINATED"'))
+        except OSError:
+            pass
+    return best
+
+
+def test_sigkilled_sweep_resumes_without_rerunning_finished_trials(tmp_path):
+    raw = {
+        "env": {"name": "maintenance", "config": {"topology": "star"}},
+        "algorithm": {"name": "a2c", "train_batch_size": 400},
+        "model": {"critic": "iac", "actor_hidden": [16, 16], "critic_hidden": [16, 16]},
+        "training": {"iterations": ITERATIONS, "checkpoint_every": 1, "keep_checkpoints": 2,
+                     "output_dir": str(tmp_path / "results"), "name": "sweep"},
+        "tune": {"grid": {"training.seed": [0, 1, 2]}, "max_concurrent_trials": 1},
+    }
+    cfg = tmp_path / "sweep.yaml"
+    cfg.write_text(yaml.safe_dump(raw))
+    exp_dir = tmp_path / "results" / "sweep"
+    log = open(tmp_path / "driver.log", "w")
+    driver = subprocess.Popen([sys.executable, "-m", "rllib_ext", "tune", str(cfg), "--json"], stdout=log,
+                              stderr=subprocess.STDOUT, start_new_session=True)
+    finished_before: dict[str, bytes] = {}
+    try:
+        deadline = time.time() + 240
+        since: dict[str, float] = {}
+        while time.time() < deadline:
+            assert driver.poll() is None, (tmp_path / "driver.log").read_text()[-3000:]
+            trials = sorted(p.parent for p in exp_dir.glob("*/params.json"))
+            done = [t for t in trials if len(trial_rows(t)) >= ITERATIONS]
+            running = [t for t in trials if t not in done and len(trial_rows(t)) >= 2]
+            # Kill once one trial has finished (and Tune's saved state says so) and the next one
+            # reported its second iteration, so that the saved state, written every
+            # training.experiment_state_every_s = 2 s, knows its iteration-1 checkpoint.
+            if done and running and state_says_terminated(exp_dir) >= len(done):
+                first_seen = since.setdefault(running[0].name, time.time())
+                if time.time() - first_seen > 2.5:
+                    finished_before = {t.name: (t / "result.json").read_bytes() for t in done}
+                    break
+            time.sleep(0.3)
+        else:
+            pytest.fail("the sweep did not reach the kill point in time")
+        os.kill(driver.pid, signal.SIGKILL)
+        driver.wait(timeout=30)
+    finally:
+        # the driver's own local Ray processes: same session, started by this test
+        try:
+            os.killpg(driver.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        log.close()
+    assert driver.returncode == -signal.SIGKILL
+    assert 1 <= len(finished_before) < 3
+
+    out = subprocess.run([sys.executable, "-m", "rllib_ext", "tune", str(cfg), "--resume", "--json"],
+                         capture_output=True, text=True, timeout=400)
+    assert out.returncode == 0, out.stderr[-3000:]
+    summary = json.loads(out.stdout.strip().splitlines()[-1])
+    assert summary["trials"] == 3 and summary["failed_trials"] == 0
+    assert Path(summary["experiment_dir"]) == exp_dir.resolve()
+
+    trials = sorted(p.parent for p in exp_dir.glob("*/params.json"))
+    assert len(trials) == 3  # no trial was created twice
+    seeds = sorted(json.loads((t / "params.json").read_text())["grid"]["training.seed"] for t in trials)
+    assert seeds == [0, 1, 2]
+    resumed_from_checkpoint = 0
+    for t in trials:
+        rows = trial_rows(t)
+        if t.name in finished_before:
+            # a finished trial was not run again: its results are byte for byte the same
+            assert (t / "result.json").read_bytes() == finished_before[t.name]
+        iterations = [r["training_iteration"] for r in rows]
+        assert set(iterations) == set(range(1, ITERATIONS + 1)), (t.name, iterations)
+        assert rows[-1]["training_iteration"] == ITERATIONS
+        # a trial restored from a checkpoint reports iterations_since_restore < training_iteration
+        if any(r["iterations_since_restore"] < r["training_iteration"] for r in rows):
+            resumed_from_checkpoint += 1
+    assert resumed_from_checkpoint >= 1  # the interrupted trial continued, it did not start over
