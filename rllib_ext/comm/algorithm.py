@@ -43,6 +43,7 @@ from envs.common.config import from_mapping
 from envs.referential import metrics as pm
 from envs.referential.carousel import CarouselConfig, partners_at, schedule_phase, switch_episodes
 from envs.referential.core import ReferentialCore, load_split
+from rllib_ext.comm.biases import entropy_weight
 from rllib_ext.comm.learner import EPOCH_KEY, EcclesLearner
 from rllib_ext.comm.play import GamePlayer
 
@@ -166,7 +167,12 @@ class Eccles(Algorithm):
             self.next_event += 1
 
     def _write_heatmap(self, matrix: np.ndarray, episode: int) -> None:
-        logdir = getattr(self, "logdir", None)
+        # The trial directory in Tune's (local) storage, beside result.json; Tune does not
+        # sync a trial's working directory by default. Outside Tune: the Trainable's logdir.
+        storage = getattr(self, "_storage", None)
+        logdir = getattr(storage, "trial_fs_path", None) if storage is not None else None
+        if not logdir or not Path(logdir).is_dir():
+            logdir = getattr(self, "logdir", None)
         if not logdir:
             return
         from rllib_ext.comm.plots import pairwise_heatmap
@@ -219,7 +225,9 @@ class Eccles(Algorithm):
             out[f"{split}_accuracy"] = pm.accuracy(played.actions, played.targets)
             if split == "validation":
                 out.update(speaker_protocol(played, self.num_pairs))
-        out["entropy_weight"] = float(self._on_learner(lambda learner: learner.current_entropy_weight()))
+        a = self.algo  # lambda(t) at the reported epoch (the learner's last step used the epoch before it)
+        out["entropy_weight"] = entropy_weight(a["entropy_schedule"], a["entropy_weight"], self.epoch,
+                                               a["entropy_schedule_epochs"])
         if self.env_kind == "carousel" and self.pairwise_history:
             last = self.pairwise_history[-1]
             out["pairwise_reward"] = last["matrix"]
