@@ -13,7 +13,7 @@ preventive heuristics on those episodes, and prints:
   first exceeds the preventive heuristic's, per trial;
 * training curves (PNG, like thesis Fig. 3.7).
 
-    python benchmarks/maintenance_learning.py results/table36 --episodes 100 \
+    python benchmarks/maintenance_learning.py results/table36 [more sweep dirs] --episodes 100 \
         --curves docs/results/maintenance_learning_curves.png
 """
 
@@ -65,7 +65,7 @@ def fmt(values: list[float], digits: int) -> str:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("experiment_dir", type=Path)
+    parser.add_argument("experiment_dirs", type=Path, nargs="+", help="one or more sweep directories")
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--seed", type=int, default=0, help="evaluation episode seed")
     parser.add_argument("--curves", type=Path, default=None, help="write training curves to this PNG")
@@ -74,9 +74,9 @@ def main() -> int:
     import rllib_ext.training  # noqa: F401
     from rllib_ext.evaluate import evaluate_maintenance, load_experiment
 
-    trials = load_trials(args.experiment_dir)
+    trials = [t for d in args.experiment_dirs for t in load_trials(d)]
     if not trials:
-        raise SystemExit(f"{args.experiment_dir}: no trials found")
+        raise SystemExit(f"{args.experiment_dirs}: no trials found")
     seeds = episode_seeds(args.seed, args.episodes)
     heuristics = {}
     for topology in sorted({t["topology"] for t in trials}):

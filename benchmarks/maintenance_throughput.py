@@ -34,7 +34,7 @@ def stock_ppo_config(batch: int):
     )
 
 
-def ours_config(batch: int):
+def ours_config(batch: int, view: str = "per_agent"):
     import rllib_ext.training as tr
     from rllib_ext.experiment import validate
 
@@ -42,7 +42,7 @@ def ours_config(batch: int):
         "env": {"name": "maintenance", "config": {"topology": "star"}},
         "algorithm": {"name": "a2c", "train_batch_size": batch, "actor_lr": 1e-3, "critic_lr": 3e-3},
         "model": {"critic": "convmaac"},
-        "training": {"num_envs_per_env_runner": 4},
+        "training": {"num_envs_per_env_runner": 4, "agent_view": view},
     }
     return tr.build_algorithm_config(validate(raw))
 
@@ -67,12 +67,14 @@ def main() -> int:
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     stock = measure(stock_ppo_config(args.batch), args.iterations)
     ours = measure(ours_config(args.batch), args.iterations)
-    print("| run | env steps/s (sampled and trained) |")
-    print("|---|---|")
-    print(f"| RLlib stock PPO, default MLP, local obs | {stock:,.0f} |")
-    print(f"| coopmarl convMAAC (A2C, GCN critic, global state) | {ours:,.0f} |")
-    print(f"\nratio convMAAC / stock: {ours / stock:.2f} (target >= 0.7); "
-          f"{args.iterations} timed iterations of {args.batch} env steps each, after 2 warm-up iterations")
+    joint = measure(ours_config(args.batch, "joint"), args.iterations)
+    print("| run | env steps/s (sampled and trained) | ratio to stock PPO |")
+    print("|---|---|---|")
+    print(f"| RLlib stock PPO, default MLP, local obs, per-agent | {stock:,.0f} | 1.00 |")
+    print(f"| coopmarl convMAAC (A2C, GCN critic, global state), per-agent view | {ours:,.0f} | {ours / stock:.2f} |")
+    print(f"| coopmarl convMAAC, joint view (training.agent_view: joint) | {joint:,.0f} | {joint / stock:.2f} |")
+    print(f"\ntarget ratio >= 0.7; {args.iterations} timed iterations of {args.batch} env steps each per run, "
+          "after 2 warm-up iterations, one process, runs one after the other")
     return 0
 
 
