@@ -21,14 +21,18 @@ if [ -f "$STATE_DIR/head.pid" ] && kill -0 "$(cat "$STATE_DIR/head.pid")" 2>/dev
 fi
 # Fixed ports are offsets from --port so that two clusters on one machine
 # (or one beside another user's Ray) do not collide; the rest Ray picks.
+# Ray's socket paths must stay under 107 characters, so its temp dir is a short
+# one under /tmp (recorded in $STATE_DIR/ray_temp), not inside $STATE_DIR.
+RAY_TEMP="$(mktemp -d /tmp/cmray.XXXXXX)"
+echo "$RAY_TEMP" >"$STATE_DIR/ray_temp"
 # `--block` keeps `ray start` in the foreground as the parent of every Ray
 # process of this node; setsid gives it its own process group, which stop.sh
-# signals. The `--temp-dir` keeps this cluster's session files apart.
+# signals. The own `--temp-dir` keeps this cluster's session files apart.
 setsid "$RAY" start --head --block \
   --node-ip-address=127.0.0.1 --port="$PORT" --num-cpus="$NUM_CPUS" \
   --dashboard-host=127.0.0.1 --dashboard-port=$((PORT + 1)) \
   --ray-client-server-port=$((PORT + 2)) --dashboard-agent-listen-port=$((PORT + 3)) \
-  --metrics-export-port=$((PORT + 4)) --temp-dir="$STATE_DIR/ray" \
+  --metrics-export-port=$((PORT + 4)) --temp-dir="$RAY_TEMP" \
   --disable-usage-stats >"$STATE_DIR/head.log" 2>&1 &
 PIDFILE="$STATE_DIR/head.pid"
 echo $! >"$PIDFILE"

@@ -110,6 +110,21 @@ def small_sweep(tmp_path, trials=2):
     return cfg
 
 
+WATCH_BOTH_BUSY = """
+import sys, time
+import ray
+from ray._private.state import available_resources_per_node
+ray.init(address=sys.argv[1], log_to_driver=False, logging_level="ERROR")
+print("watching", flush=True)
+while True:
+    free = available_resources_per_node()
+    if len(free) == 2 and all(r.get("CPU", 0.0) == 0.0 for r in free.values()):
+        print("both nodes busy", flush=True)
+        break
+    time.sleep(0.2)
+"""
+
+
 def test_unreachable_address_fails_fast_with_exit_2(tmp_path):
     with socket.socket() as s:  # a port nothing listens on
         s.bind(("127.0.0.1", 0))
@@ -140,19 +155,22 @@ def test_real_two_node_cluster_runs_a_sweep_and_stops(tmp_path):
         joined = script("join_node.sh", "--num-cpus", "1")
         assert joined.returncode == 0, joined.stdout + joined.stderr
         assert "2 node(s), 2 CPUs" in joined.stdout
+        # A client that watches both raylets' free CPUs while the sweep runs.
+        watcher = subprocess.Popen([sys.executable, "-c", WATCH_BOTH_BUSY, f"127.0.0.1:{base}"],
+                                   env=dict(env, RAY_AUTH_MODE="token"),
+                                   stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
         out = subprocess.run([sys.executable, "-m", "rllib_ext", "tune", str(small_sweep(tmp_path)), "--address",
                               f"127.0.0.1:{base}", "--json"], capture_output=True, text=True, timeout=400, env=env)
+        watcher.terminate()
+        watched = watcher.communicate(timeout=60)[0]
         assert out.returncode == 0, out.stderr[-3000:]
         summary = json.loads(out.stdout.strip().splitlines()[-1])
         assert summary["trials"] == 2 and summary["failed_trials"] == 0
-        # each node has 1 CPU and each trial needs 1: trials that overlap in time ran on different raylets
-        spans = []
         for result in Path(summary["experiment_dir"]).glob("*/result.json"):
             rows = [json.loads(line) for line in result.read_text().splitlines()]
             assert rows[-1]["training_iteration"] == 2
-            spans.append((rows[0]["timestamp"] - rows[0]["time_this_iter_s"], rows[-1]["timestamp"]))
-        assert len(spans) == 2
-        assert max(a for a, _ in spans) < min(b for _, b in spans), spans
+        # each node has 1 CPU and each trial needs 1: at some moment both raylets were busy
+        assert "both nodes busy" in watched, watched
     finally:
         pids = [int(p.read_text()) for p in (tmp_path / "cluster").glob("*.pid")]
         stopped = script("stop.sh")
