@@ -41,6 +41,10 @@ class MaintenanceMultiAgentEnv(MultiAgentEnv):
     ``reward_scale`` (wrapper option) multiplies the reward handed to RLlib,
     for learning only (domain metrics are unaffected); default 1.
 
+    ``local_only`` (wrapper option) makes each observation the plain local Box
+    ``[F]`` (no global state), for RLlib's stock modules, e.g. as a throughput
+    reference.
+
     ``_fault_injection_step`` / ``_fault_injection_marker`` (wrapper options,
     testing only; set from ``training.fault_injection_*``): the env of a remote
     EnvRunner (``worker_index >= 1``) raises :class:`InjectedEnvFault` at that
@@ -51,6 +55,7 @@ class MaintenanceMultiAgentEnv(MultiAgentEnv):
     def __init__(self, config: dict[str, Any] | MaintenanceConfig | None = None):
         super().__init__()
         self.reward_scale = 1.0
+        self.local_only = False
         self._fault_step = self._fault_marker = None
         self._life_steps = 0
         if isinstance(config, MaintenanceConfig):
