@@ -80,6 +80,7 @@ def _positive(name: str, value: int, minimum: int = 1) -> int:
 def cmd_baseline(args: argparse.Namespace) -> int:
     import numpy as np
 
+    import rllib_ext.training  # noqa: F401  (training sections; cheap, no ray/torch)
     from envs.common.stats import episode_seeds, summarise
     from envs.registry import get_env_package
     from rllib_ext.experiment import load_experiment

@@ -53,6 +53,14 @@ def test_baseline_table_and_set_override(repo):
     assert table.returncode == 0 and "availability" in table.stdout and "maintenance_frequency" in table.stdout
 
 
+def test_baseline_accepts_a_training_config(repo):
+    """The env section is shared: a train/tune YAML also runs the heuristics."""
+    out = coopmarl("baseline", str(repo / "tune_configs/maintenance/convmaac_star.yaml"), "--policy", "preventive",
+                   "--episodes", "2", "--json", "--quiet")
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout)["metrics"]["availability"]["n"] == 2
+
+
 def test_baseline_plot_writes_a_png(repo, tmp_path):
     png = tmp_path / "asset.png"
     out = coopmarl("baseline", str(repo / "tune_configs/maintenance/star.yaml"), "--policy", "preventive",
