@@ -14,7 +14,8 @@ run, beside the thesis's Table 3.2; then the fixed-demand DU1/DU2 instances
 instance is solved alone (no batching across instances) against plain MCTS.
 
     nohup .venv/bin/python benchmarks/binpack_alphazero.py --minutes 40 > results/binpack_alphazero.log 2>&1 &
-    .venv/bin/python benchmarks/binpack_alphazero.py --evaluate-only results/binpack_alphazero/checkpoint_final
+    .venv/bin/python benchmarks/binpack_alphazero.py --evaluate-only results/binpack_alphazero/checkpoint_final \
+        [--eval-set eval_terminal_value=reward]
 """
 
 from __future__ import annotations
@@ -112,12 +113,18 @@ def evaluate(checkpoint: Path, args) -> None:
     torch.set_num_threads(1)
     experiment = load_experiment(checkpoint)
     section = experiment.sections["algorithm"]
+    if args.eval_set:
+        from envs.common.config import from_mapping, to_mapping
+        import yaml
+
+        overrides = {k: yaml.safe_load(v) for k, _, v in (item.partition("=") for item in args.eval_set)}
+        section = from_mapping(type(section), {**to_mapping(section), **overrides}, prefix="algorithm")
     module = load_policy_value(checkpoint)
     ranked = load_ranked_reward(checkpoint, section)
     sims = section.simulations_for_evaluation
     seeds = episode_seeds(args.seed, args.episodes)
     log(f"\n{args.episodes} synthetic instances (episode_seeds({args.seed}, {args.episodes})), checkpoint {checkpoint}, "
-        f"{sims} simulations/move, R2 threshold {ranked.threshold}")
+        f"{sims} simulations/move, R2 threshold {ranked.threshold}, terminal value {section.eval_terminal_value}")
     rows, seconds = {}, {}
     config = experiment.env.config
     start = time.perf_counter()
@@ -168,6 +175,8 @@ def main() -> int:
     parser.add_argument("--output-dir", default=str(REPO / "results" / "binpack_alphazero"))
     parser.add_argument("--resume", default=None, metavar="CHECKPOINT", help="continue training from a checkpoint")
     parser.add_argument("--evaluate-only", default=None, metavar="CHECKPOINT")
+    parser.add_argument("--eval-set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override an algorithm-section field for the evaluation, e.g. eval_terminal_value=reward")
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--du-episodes", type=int, default=20)
     parser.add_argument("--timing-instances", type=int, default=10)

@@ -49,6 +49,11 @@ class AlphaZeroSection:
     """Minibatch size of the network update (Table 3.1: 64)."""
     num_epochs: int = 10
     """Passes over the training samples per iteration (authors' code: 10)."""
+    eval_terminal_value: Literal["ranked", "reward"] = "ranked"
+    """How ``coopmarl evaluate`` values a finished packing inside its search: ``ranked``, E[z] against
+    the checkpoint's Ranked-Reward buffer (what self-play used); ``reward``, 2 r - 1 on the same
+    [-1, 1] scale, which, unlike a saturated buffer (r_alpha = r_max = 1), tells a failed packing
+    (r = 0) from a near-optimal one."""
     channels: tuple[int, ...] = (16, 32, 32)
     """Channels of the IMPALA-style ResNet stages (authors' code: 16/32/32)."""
     blocks_per_stage: int = 2

@@ -3,7 +3,8 @@
 The policy is the trained network guiding the same PUCT search as in
 self-play (``algorithm.eval_simulations`` or ``num_simulations`` per move,
 most-visited move; ``--explore`` samples moves by visit counts), with terminal
-states valued against the checkpoint's Ranked-Reward buffer. The games are
+states valued against the checkpoint's Ranked-Reward buffer (or by 2 r - 1 with
+``algorithm.eval_terminal_value: reward``). The games are
 played in lockstep so the network is called once per simulation step for all
 of them. ``policy_head`` in the JSON reports the network alone (most likely
 legal move, no search) on the same instances.
@@ -38,6 +39,13 @@ def load_policy_value(checkpoint: str | Path):
     return load_module(checkpoint, MODULE_ID)
 
 
+def terminal_value(section: AlphaZeroSection, ranked):
+    """The value of a finished packing in evaluation search (``algorithm.eval_terminal_value``)."""
+    if section.eval_terminal_value == "reward":
+        return lambda r: 2.0 * r - 1.0
+    return ranked.expected
+
+
 def search_episodes(module, section: AlphaZeroSection, config: BinPackConfig, seeds: Sequence[int],
                     ranked, num_simulations: int, greedy: bool = True, seed: int = 0,
                     progress=None) -> list[dict[str, float]]:
@@ -54,7 +62,7 @@ def search_episodes(module, section: AlphaZeroSection, config: BinPackConfig, se
         if progress:
             progress(done[0], len(cores))
 
-    play(cores, search_config(section), num_simulations, module.predict, ranked.expected, greedy,
+    play(cores, search_config(section), num_simulations, module.predict, terminal_value(section, ranked), greedy,
          np.random.default_rng(seed), on_end=on_end)
     return [core.metrics() for core in cores]
 
@@ -101,6 +109,7 @@ def evaluate_binpack(checkpoint, experiment, episodes: int, seed: int, explore: 
         timing[name] = (time.perf_counter() - start) / max(episodes, 1)
     return {
         "policy": f"alphazero-{sims}sims-" + ("sampled" if explore else "greedy"),
+        "terminal_value": section.eval_terminal_value,
         "episodes": episodes,
         "seed": seed,
         "checkpoint": str(checkpoint),

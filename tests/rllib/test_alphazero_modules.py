@@ -178,3 +178,14 @@ def test_network_tree_rejects_uct():
     core.reset(0)
     with pytest.raises(ValueError, match="rule"):
         NetworkTree(core, MCTSConfig(rule="uct"), lambda r: r)
+
+
+def test_evaluation_terminal_value_options():
+    from rllib_ext.alphazero.config import AlphaZeroSection
+    from rllib_ext.alphazero.evaluate import terminal_value
+
+    saturated = RankedReward(values=[1.0] * 10)
+    ranked = terminal_value(AlphaZeroSection(), saturated)
+    assert ranked(0.0) == ranked(0.9) == -1.0 and ranked(1.0) == 1.0  # R2 cannot tell failure from 0.9
+    reward = terminal_value(AlphaZeroSection(eval_terminal_value="reward"), saturated)
+    assert reward(0.0) == -1.0 and reward(0.9) == pytest.approx(0.8) and reward(1.0) == 1.0

@@ -110,7 +110,8 @@ def test_rank_then_add():
 
 
 @pytest.mark.parametrize("key, value", [("alpha", 0.0), ("alpha", 1.5), ("buffer_size", 0),
-                                        ("buffer_eviction", "newest"), ("num_simulations", 0), ("c_puct", 0)])
+                                        ("buffer_eviction", "newest"), ("num_simulations", 0), ("c_puct", 0),
+                                        ("eval_terminal_value", "rollout")])
 def test_bad_section_values_name_the_key(key, value):
     from envs.common.config import ConfigError
     from rllib_ext import experiment as exp_mod
