@@ -13,7 +13,7 @@ import yaml
 
 pytestmark = pytest.mark.slow
 
-ITERATIONS = 4
+ITERATIONS = 10  # long enough that an idle machine does not finish a trial inside the kill window
 
 
 def trial_rows(trial_dir: Path) -> list[dict]:
