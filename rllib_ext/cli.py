@@ -160,8 +160,13 @@ def cmd_train(args: argparse.Namespace, sweep: bool = False) -> int:
     from rllib_ext.run import print_summary, run
 
     resume = getattr(args, "resume", None)
-    summary = run(experiment, sweep=sweep, address=getattr(args, "address", None), resume=resume,
-                  quiet=args.json)
+    import contextlib
+
+    # With --json, stdout carries exactly one JSON object: Tune's own tables go to stderr.
+    redirect = contextlib.redirect_stdout(sys.stderr) if args.json else contextlib.nullcontext()
+    with redirect:
+        summary = run(experiment, sweep=sweep, address=getattr(args, "address", None), resume=resume,
+                      quiet=args.json)
     print_summary(summary, args.json)
     return EXIT_OK if not summary.get("failed_trials") else EXIT_FAILURE
 

@@ -38,7 +38,7 @@ def trained(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("train")
     out = coopmarl("train", str(write_config(tmp)), "--json")
     assert out.returncode == 0, out.stderr[-3000:]
-    return json.loads(out.stdout.strip().splitlines()[-1]), tmp
+    return json.loads(out.stdout), tmp  # --json: stdout is exactly one JSON object
 
 
 def test_train_writes_checkpoint_tensorboard_and_domain_metrics(trained):
