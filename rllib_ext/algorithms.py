@@ -107,12 +107,13 @@ class CoopPPOConfig(PPOConfig):
         return CoopPPOTorchLearner
 
 
-class CoopPPO(PPO):
-    """PPO that accepts a coopmarl param space (see :mod:`rllib_ext.training`)."""
+class CoopmarlParamSpace:
+    """Mixin for Algorithm classes: accept a coopmarl param space.
 
-    #: Columns of Tune's progress reporter: the domain metrics first (absent keys are skipped).
-    _progress_metrics = ("env_runners/availability", "env_runners/maintenance_frequency",
-                         "env_runners/episode_return_mean", "num_env_steps_sampled_lifetime")
+    Tune hands a trial ``{"coopmarl_experiment": raw, "grid": {...}}``; the
+    AlgorithmConfig is rebuilt from it inside the trial (and for the resource
+    request), see :func:`rllib_ext.training.resolve_trial_config`.
+    """
 
     def __init__(self, config=None, env=None, **kwargs):
         from rllib_ext.training import resolve_trial_config
@@ -124,6 +125,14 @@ class CoopPPO(PPO):
         from rllib_ext.training import resolve_trial_config
 
         return super().default_resource_request(resolve_trial_config(config))
+
+
+class CoopPPO(CoopmarlParamSpace, PPO):
+    """PPO that accepts a coopmarl param space (see :mod:`rllib_ext.training`)."""
+
+    #: Columns of Tune's progress reporter: the domain metrics first (absent keys are skipped).
+    _progress_metrics = ("env_runners/availability", "env_runners/maintenance_frequency",
+                         "env_runners/episode_return_mean", "num_env_steps_sampled_lifetime")
 
     @classmethod
     def get_default_config(cls) -> CoopPPOConfig:

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 from ray.rllib.algorithms.algorithm import Algorithm
+from rllib_ext.algorithms import CoopmarlParamSpace
 from ray.rllib.algorithms.algorithm_config import AlgorithmConfig
 from ray.rllib.core import DEFAULT_MODULE_ID
 from ray.rllib.core.rl_module.rl_module import RLModuleSpec
@@ -79,19 +80,8 @@ def episodes_for_runner(total: int, num_remote: int, worker_index: int) -> int:
     return base + (1 if worker_index - 1 < extra else 0)
 
 
-class AlphaZero(Algorithm):
+class AlphaZero(CoopmarlParamSpace, Algorithm):
     """Self-play with Ranked Reward: EnvRunners search, the Learner fits (v - z)^2 - pi_hat^T log pi."""
-
-    def __init__(self, config=None, env=None, **kwargs):
-        from rllib_ext.training import resolve_trial_config
-
-        super().__init__(config=resolve_trial_config(config), env=env, **kwargs)
-
-    @classmethod
-    def default_resource_request(cls, config):
-        from rllib_ext.training import resolve_trial_config
-
-        return super().default_resource_request(resolve_trial_config(config))
 
     @classmethod
     def get_default_config(cls) -> AlphaZeroConfig:

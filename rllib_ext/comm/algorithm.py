@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 from ray.rllib.algorithms.algorithm import Algorithm
+from rllib_ext.algorithms import CoopmarlParamSpace
 from ray.rllib.algorithms.algorithm_config import AlgorithmConfig
 from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
 from ray.rllib.utils.metrics import LEARNER_RESULTS, NUM_ENV_STEPS_SAMPLED_LIFETIME
@@ -74,19 +75,8 @@ class EcclesConfig(AlgorithmConfig):
         return RLModuleSpec(module_class=SpeakerModule)
 
 
-class Eccles(Algorithm):
+class Eccles(CoopmarlParamSpace, Algorithm):
     """Independent REINFORCE speakers and listeners with the Eccles biases (accepts a coopmarl param space)."""
-
-    def __init__(self, config=None, env=None, **kwargs):
-        from rllib_ext.training import resolve_trial_config
-
-        super().__init__(config=resolve_trial_config(config), env=env, **kwargs)
-
-    @classmethod
-    def default_resource_request(cls, config):
-        from rllib_ext.training import resolve_trial_config
-
-        return super().default_resource_request(resolve_trial_config(config))
 
     @classmethod
     def get_default_config(cls) -> EcclesConfig:
