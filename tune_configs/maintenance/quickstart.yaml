@@ -1,6 +1,6 @@
 # The README's main job: a small but real sweep. convMAAC (GCN centralised critic,
 # A2C updates) on the star topology, 2 seeds x 40 iterations x 400 env steps
-# (160 episodes each), 2 trials at once on 2 cores. A few minutes on an idle machine.
+# (160 episodes each), 2 trials at once on 2 cores. About a minute on an idle machine.
 env:
   name: maintenance
   config: {topology: star}
