@@ -394,27 +394,11 @@ def build_maintenance_config(experiment: exp_mod.Experiment):
             num_envs_per_env_runner=training.num_envs_per_env_runner,
             rollout_fragment_length="auto",
         )
-        .resources(num_cpus_for_main_process=training.num_cpus_for_main_process)
-        .learners(num_learners=0, learner_config_dict={"actor_lr": algo.actor_lr, "critic_lr": algo.critic_lr})
-        .training(
-            gamma=algo.gamma,
-            lambda_=algo.lambda_,
-            lr=algo.actor_lr,
-            grad_clip=algo.grad_clip,
-            grad_clip_by="global_norm",
-            entropy_coeff=algo.entropy_coeff,
-            vf_loss_coeff=algo.vf_loss_coeff,
-            vf_clip_param=algo.vf_clip_param,
-            clip_param=algo.clip_param,
-            train_batch_size_per_learner=algo.train_batch_size,
-            # None: no minibatching, the whole batch in one step per epoch
-            minibatch_size=algo.minibatch_size,
-            num_epochs=algo.num_epochs,
-            use_kl_loss=False,
-        )
         .callbacks(MaintenanceMetrics)
         .debugging(seed=training.seed)
     )
+    # None: no minibatching, the whole batch in one step per epoch
+    apply_algorithm_section(config, algo, training, minibatch_size=algo.minibatch_size)
     if not joint:
         config.multi_agent(policies={"shared"}, policy_mapping_fn=_shared_policy)
     # A single RLModuleSpec (not a MultiRLModuleSpec) so that RLlib builds the
@@ -423,6 +407,28 @@ def build_maintenance_config(experiment: exp_mod.Experiment):
         module_class=JointMaintenanceActorCritic if joint else MaintenanceActorCritic,
         model_config=model_config))
     apply_fault_tolerance(config, training)
+    return config
+
+
+def apply_algorithm_section(config, algo: AlgorithmSection, training: TrainingSection, *, minibatch_size):
+    """Resources, the local learner with its two learning rates, and the A2C/PPO hyperparameters."""
+    config.resources(num_cpus_for_main_process=training.num_cpus_for_main_process)
+    config.learners(num_learners=0, learner_config_dict={"actor_lr": algo.actor_lr, "critic_lr": algo.critic_lr})
+    config.training(
+        gamma=algo.gamma,
+        lambda_=algo.lambda_,
+        lr=algo.actor_lr,
+        grad_clip=algo.grad_clip,
+        grad_clip_by="global_norm",
+        entropy_coeff=algo.entropy_coeff,
+        vf_loss_coeff=algo.vf_loss_coeff,
+        vf_clip_param=algo.vf_clip_param,
+        clip_param=algo.clip_param,
+        train_batch_size_per_learner=algo.train_batch_size,
+        minibatch_size=minibatch_size,
+        num_epochs=algo.num_epochs,
+        use_kl_loss=False,
+    )
     return config
 
 

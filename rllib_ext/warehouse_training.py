@@ -76,7 +76,9 @@ def build_warehouse_config(experiment: exp_mod.Experiment):
     probe = WarehouseMultiAgentEnv(warehouse=experiment.env.config, model=model)
     specs = module_specs(probe, model)
     _, config_class = ALGORITHMS[algo.name]
-    return (
+    from rllib_ext.training import apply_algorithm_section
+
+    config = (
         config_class()
         .environment(env_name, env_config=env_config)
         .framework("torch")
@@ -85,28 +87,14 @@ def build_warehouse_config(experiment: exp_mod.Experiment):
             num_envs_per_env_runner=training.num_envs_per_env_runner,
             rollout_fragment_length="auto",
         )
-        .resources(num_cpus_for_main_process=training.num_cpus_for_main_process)
-        .learners(num_learners=0, learner_config_dict={"actor_lr": algo.actor_lr, "critic_lr": algo.critic_lr})
         .multi_agent(policies=set(specs), policy_mapping_fn=policy_mapping_fn)
         .rl_module(rl_module_spec=MultiRLModuleSpec(rl_module_specs=specs))
-        .training(
-            gamma=algo.gamma,
-            lambda_=algo.lambda_,
-            lr=algo.actor_lr,
-            grad_clip=algo.grad_clip,
-            grad_clip_by="global_norm",
-            entropy_coeff=algo.entropy_coeff,
-            vf_loss_coeff=algo.vf_loss_coeff,
-            vf_clip_param=algo.vf_clip_param,
-            clip_param=algo.clip_param,
-            train_batch_size_per_learner=algo.train_batch_size,
-            minibatch_size=algo.minibatch_size or algo.train_batch_size,
-            num_epochs=algo.num_epochs,
-            use_kl_loss=False,
-        )
         .callbacks(WarehouseMetrics)
         .debugging(seed=training.seed)
     )
+    # the warehouse's tuned configs take minibatches of train_batch_size agent steps
+    return apply_algorithm_section(config, algo, training,
+                                   minibatch_size=algo.minibatch_size or algo.train_batch_size)
 
 
 class WarehouseMetrics(RLlibCallback):
