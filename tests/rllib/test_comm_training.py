@@ -64,7 +64,7 @@ def test_train_reports_losses_accuracy_and_protocol_metrics(trained):
         comm = r["comm"]
         for split in ("train", "validation", "test"):
             assert 0.0 <= comm[f"{split}_accuracy"] <= 1.0
-        assert 1 <= comm["effective_cardinality"] <= 20
+        assert comm["effective_cardinality"] in range(1, 21)  # distinct messages among |M| = 20
         assert comm["mutual_information"] <= comm["message_entropy"] + 1e-9
         assert comm["conditional_message_entropy"] <= comm["message_entropy"] + 1e-9
     # 40 gradient steps of 32 games per iteration; the linear schedule reaches 0 after 2 epochs

@@ -85,7 +85,7 @@ def test_sigkilled_sweep_resumes_without_rerunning_finished_trials(tmp_path):
             pass
         log.close()
     assert driver.returncode == -signal.SIGKILL
-    assert 1 <= len(finished_before) < 3
+    assert len(finished_before) in (1, 2)  # killed mid-sweep: some, not all, trials had finished
 
     out = subprocess.run([sys.executable, "-m", "rllib_ext", "tune", str(cfg), "--resume", "--json"],
                          capture_output=True, text=True, timeout=400)
