@@ -298,21 +298,21 @@ def build_parser() -> argparse.ArgumentParser:
     add_set(p)
     p.set_defaults(func=cmd_baseline)
 
-    p = sub.add_parser("train", help="one training run (one seed, no sweep), through Ray Tune")
-    p.add_argument("config", metavar="CONFIG.yaml")
-    p.add_argument("--address", default=None, help="Ray cluster to use (auto|HOST:PORT); default: start a local one")
-    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    add_set(p)
-    p.set_defaults(func=cmd_train)
+    def add_run_command(name: str, help_text: str, func) -> argparse.ArgumentParser:
+        """``train`` and ``tune`` share their arguments; ``tune`` adds ``--resume``."""
+        p = sub.add_parser(name, help=help_text)
+        p.add_argument("config", metavar="CONFIG.yaml")
+        p.add_argument("--address", default=None,
+                       help="Ray cluster to use (auto|HOST:PORT); default: start a local one")
+        p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+        add_set(p)
+        p.set_defaults(func=func)
+        return p
 
-    p = sub.add_parser("tune", help="a Ray Tune sweep over the config's tune.grid")
-    p.add_argument("config", metavar="CONFIG.yaml")
-    p.add_argument("--address", default=None, help="Ray cluster to use (auto|HOST:PORT); default: start a local one")
+    add_run_command("train", "one training run (one seed, no sweep), through Ray Tune", cmd_train)
+    p = add_run_command("tune", "a Ray Tune sweep over the config's tune.grid", cmd_tune)
     p.add_argument("--resume", metavar="EXPERIMENT_DIR", nargs="?", const="", default=None,
                    help="continue an interrupted sweep (default directory: the config's training.output_dir/name)")
-    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    add_set(p)
-    p.set_defaults(func=cmd_tune)
 
     p = sub.add_parser("evaluate", help="domain metrics of a trained policy next to the heuristics")
     p.add_argument("checkpoint", metavar="CHECKPOINT")

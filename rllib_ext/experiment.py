@@ -90,20 +90,32 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     return parts, parsed
 
 
+def _set_dotted(tree: dict[str, Any], parts: list[str], value: Any, what: str) -> None:
+    node = tree
+    for i, part in enumerate(parts[:-1]):
+        child = node.get(part)
+        if child is None:
+            child = node[part] = {}
+        elif not isinstance(child, dict):
+            raise ConfigError(f"{what}: {'.'.join(parts[: i + 1])} is not a mapping")
+        node = child
+    node[parts[-1]] = value
+
+
 def apply_overrides(raw: dict[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
-    """A copy of ``raw`` with each ``dotted.key=value`` override applied."""
+    """A copy of ``raw`` with each ``dotted.key=value`` override applied (values parsed as YAML)."""
     out = copy.deepcopy(raw)
     for text in overrides:
         parts, value = parse_override(text)
-        node = out
-        for i, part in enumerate(parts[:-1]):
-            child = node.get(part)
-            if child is None:
-                child = node[part] = {}
-            elif not isinstance(child, dict):
-                raise ConfigError(f"--set {text!r}: {'.'.join(parts[: i + 1])} is not a mapping")
-            node = child
-        node[parts[-1]] = value
+        _set_dotted(out, parts, value, f"--set {text!r}")
+    return out
+
+
+def apply_grid(raw: dict[str, Any], point: Mapping[str, Any]) -> dict[str, Any]:
+    """A copy of ``raw`` with one ``tune.grid`` point applied: dotted key -> value (already parsed)."""
+    out = copy.deepcopy(raw)
+    for key, value in point.items():
+        _set_dotted(out, key.split("."), copy.deepcopy(value), f"tune.grid key {key!r}")
     return out
 
 

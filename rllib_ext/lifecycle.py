@@ -40,7 +40,7 @@ class Trial:
 
     def resolved_raw(self) -> dict[str, Any]:
         """The exact experiment this trial trained (grid values applied)."""
-        return exp_mod.apply_overrides(self.raw, [f"{k}={json.dumps(v)}" for k, v in self.grid.items()])
+        return exp_mod.apply_grid(self.raw, self.grid)
 
     def final(self) -> dict[str, Any]:
         return self.rows[-1] if self.rows else {}

@@ -29,9 +29,8 @@ def grid_points(experiment: exp_mod.Experiment) -> list[dict[str, Any]]:
     keys = list(tune_section.grid)
     points = [dict(zip(keys, values)) for values in itertools.product(*(tune_section.grid[k] for k in keys))]
     for point in points:
-        overrides = [f"{k}={json.dumps(v)}" for k, v in point.items()]
         try:
-            exp_mod.validate(exp_mod.apply_overrides(experiment.raw, overrides))
+            exp_mod.validate(exp_mod.apply_grid(experiment.raw, point))
         except ConfigError as err:
             raise ConfigError(f"tune.grid point {point}: {err}") from None
     return points

@@ -459,17 +459,9 @@ def _shared_policy(agent_id, episode=None, **kwargs) -> str:
 def resolve_trial_config(config: Any):
     """Inside a trial: rebuild the AlgorithmConfig from a coopmarl param space, else pass through."""
     if isinstance(config, dict) and "coopmarl_experiment" in config:
-        raw = config["coopmarl_experiment"]
-        overrides = [f"{k}={_yaml_value(v)}" for k, v in (config.get("grid") or {}).items()]
-        experiment = exp_mod.validate(exp_mod.apply_overrides(raw, overrides))
+        experiment = exp_mod.validate(exp_mod.apply_grid(config["coopmarl_experiment"], config.get("grid") or {}))
         return build_algorithm_config(experiment)
     return config
-
-
-def _yaml_value(value: Any) -> str:
-    import json
-
-    return json.dumps(value)
 
 
 def check_resources(training: TrainingSection, available_cpus: float) -> None:
