@@ -90,7 +90,23 @@ def _nearest_station(core: WarehouseCore, node: int) -> int:
     return int(stations[int(np.argmin(core.dist[node, stations]))])
 
 
-class FollowMe:
+class _EpisodeHeuristic:
+    """Base of the heuristics: per-episode state, rebuilt at the first decision of each episode."""
+
+    _episode: tuple[int, int] | None = None
+
+    def reset(self, core: WarehouseCore) -> None:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def _begin(self, core: WarehouseCore) -> np.ndarray:
+        """Reset on a new episode; return the all-``-1`` (no new target) action array."""
+        if self._episode != (id(core), core.episode):
+            self.reset(core)
+            self._episode = (id(core), core.episode)
+        return np.full(core.W, -1, dtype=np.int64)
+
+
+class FollowMe(_EpisodeHeuristic):
     """Follow-Me (thesis 4.3.2): AGVs follow their picker along the TSP route of their concatenated orders."""
 
     name = "fm"
@@ -101,7 +117,6 @@ class FollowMe:
         self.group = [np.flatnonzero(self.picker_of == p) for p in range(P)]
         self.route: list[list[int]] = [[] for _ in range(P)]
         self.known: list[set[int]] = [set() for _ in range(P)]
-        self._episode = (id(core), core.episode)
 
     def _needed(self, core: WarehouseCore, p: int) -> dict[int, list[int]]:
         """Open item locations of picker ``p``'s AGVs -> the AGVs needing them."""
@@ -112,10 +127,8 @@ class FollowMe:
         return out
 
     def __call__(self, core: WarehouseCore) -> np.ndarray:
-        if getattr(self, "_episode", None) != (id(core), core.episode):
-            self.reset(core)
+        targets = self._begin(core)
         V = core.V
-        targets = np.full(core.W, -1, dtype=np.int64)
         rest = core.target < 0
         node = core.node
         for p in range(core.P):
@@ -150,7 +163,7 @@ class FollowMe:
         return targets
 
 
-class PickDontMove:
+class PickDontMove(_EpisodeHeuristic):
     """Pick-Don't-Move (thesis 4.3.2): pickers serve their zone; AGVs route their own order by TSP."""
 
     name = "pdm"
@@ -182,13 +195,10 @@ class PickDontMove:
         self.zone[: core.n_items] = zone
         self.route: list[list[int]] = [[] for _ in range(core.V)]
         self.route_order = np.full(core.V, -2, dtype=np.int64)
-        self._episode = (id(core), core.episode)
 
     def __call__(self, core: WarehouseCore) -> np.ndarray:
-        if getattr(self, "_episode", None) != (id(core), core.episode):
-            self.reset(core)
+        targets = self._begin(core)
         V = core.V
-        targets = np.full(core.W, -1, dtype=np.int64)
         rest = core.target < 0
         node = core.node
         complete = core.order_complete()
