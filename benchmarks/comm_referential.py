@@ -165,18 +165,62 @@ def plot_heatmaps(history: list[dict], path: Path, title: str) -> None:
     plt.close(fig)
 
 
+TUNED = {  # our tuned learner (docs/results/referential.md); the author's weights are the section defaults
+    "batch_size": 64, "lr": 1e-3, "reward_baseline": "batch_mean", "loss_reduction": "mean",
+    "ps_coeff": 1.0, "listener_entropy_coeff": 0.2,
+}
+
+
+def epochs_to(rows: list[dict], threshold: float) -> float | None:
+    """First epoch at which the validation accuracy reaches ``threshold`` (None: never)."""
+    for r in rows:
+        if r["validation_accuracy"] >= threshold:
+            return float(r["epoch"])
+    return None
+
+
+def referential_table(runs: dict, variants, seeds, floor: float, log) -> dict:
+    table = {}
+    for variant in variants:
+        keys = [(variant, s) for s in seeds if (variant, s) in runs]
+        finals = [runs[k][-1] for k in keys]
+        table[variant] = {
+            "final_test_accuracy": [f["test_accuracy"] for f in finals],
+            "final_validation_accuracy": [f["validation_accuracy"] for f in finals],
+            "best_validation_accuracy": [max(r["validation_accuracy"] for r in runs[k]) for k in keys],
+            "final_effective_cardinality": [f["effective_cardinality"] for f in finals],
+            "final_mutual_information": [f["mutual_information"] for f in finals],
+            "test_accuracy_over_floor": [f["test_accuracy"] / floor for f in finals],
+            "epochs_to_validation_0.5": [epochs_to(runs[k], 0.5) for k in keys],
+            "epochs_to_validation_0.9": [epochs_to(runs[k], 0.9) for k in keys],
+        }
+        log(f"{variant}: test {np.mean(table[variant]['final_test_accuracy']):.3f} "
+            f"c(B) {np.mean(table[variant]['final_effective_cardinality']):.1f} "
+            f"(x{np.mean(table[variant]['test_accuracy_over_floor']):.2f} the no-communication floor {floor:.3f})")
+    return table
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", default="docs/results/referential")
+    p.add_argument("--dataset", default="digits", choices=["digits", "mnist", "kmnist", "fashion"])
+    p.add_argument("--data-dir", default=None, help="IDX directory for the MNIST family (e.g. ../shared/data/mnist)")
+    p.add_argument("--preset", default="tuned", choices=["tuned", "author"],
+                   help="learner weights: ours (TUNED) or the author's (the config defaults)")
     p.add_argument("--epochs", type=int, default=60, help="referential iterations (1 epoch each)")
     p.add_argument("--schedule-epochs", type=float, default=36, help="c of the linear schedule")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    p.add_argument("--messages", type=int, nargs="*", default=[],
+                   help="extra |M| values for the baseline (thesis Fig. 5.8); |M| = 20 is the main runs")
     p.add_argument("--head-hidden", type=int, default=256)
     p.add_argument("--algorithm", default="{}", help="JSON overrides of the algorithm section (both parts)")
     p.add_argument("--carousel-e", type=int, default=6400, help="episodes per partner E")
     p.add_argument("--carousel-steps", type=int, default=50, help="gradient steps per carousel iteration")
+    p.add_argument("--carousel-variants", nargs="+", default=["single_head", "multi_head", "multi_head_copy"])
     p.add_argument("--skip-carousel", action="store_true")
     p.add_argument("--skip-referential", action="store_true")
+    p.add_argument("--skip-throughput", action="store_true")
     args = p.parse_args()
 
     import ray
@@ -191,62 +235,99 @@ def main() -> None:
         print(f"[{time.perf_counter() - t_start:7.0f}s] {msg}", flush=True)
 
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    overrides = json.loads(args.algorithm)
-    summary = {"args": vars(args), "throughput": throughput(log)}
+    overrides = {**(TUNED if args.preset == "tuned" else {}), **json.loads(args.algorithm)}
+    batch = int(overrides.get("batch_size", 32))
+    summary = {"args": vars(args), "algorithm_overrides": overrides}
+    if not args.skip_throughput:
+        summary["throughput"] = throughput(log)
 
-    env = {"dataset": "digits", "num_messages": 20}
+    env = {"dataset": args.dataset, "num_messages": 20}
+    if args.data_dir:
+        env["data_dir"] = args.data_dir
     floor = no_communication_floor("referential", env)
     summary["no_communication_validation_accuracy"] = floor
     if not args.skip_referential:
         runs = {}
         for seed in args.seeds:
-            for variant, schedule in VARIANTS.items():
-                algo = {"entropy_schedule": schedule, "entropy_schedule_epochs": args.schedule_epochs, **overrides}
+            for variant in args.variants:
+                algo = {"entropy_schedule": VARIANTS[variant], "entropy_schedule_epochs": args.schedule_epochs,
+                        **overrides}
                 cfg = experiment("referential", env, algo, {"head_hidden": args.head_hidden}, seed)
                 runs[(variant, seed)] = run(out / "runs" / f"referential_{variant}_s{seed}.jsonl", cfg, args.epochs, log)
-        plot_referential(runs, out, floor)
-        table = {}
-        for variant in VARIANTS:
-            finals = [runs[(variant, s)][-1] for s in args.seeds]
-            best_val = [max(r["validation_accuracy"] for r in runs[(variant, s)]) for s in args.seeds]
-            table[variant] = {
-                "final_test_accuracy": [f["test_accuracy"] for f in finals],
-                "final_validation_accuracy": [f["validation_accuracy"] for f in finals],
-                "best_validation_accuracy": best_val,
-                "final_effective_cardinality": [f["effective_cardinality"] for f in finals],
-                "final_mutual_information": [f["mutual_information"] for f in finals],
-                "test_accuracy_over_floor": [f["test_accuracy"] / floor for f in finals],
-            }
-            log(f"{variant}: test {np.mean(table[variant]['final_test_accuracy']):.3f} "
-                f"c(B) {np.mean(table[variant]['final_effective_cardinality']):.1f} "
-                f"(x{np.mean(table[variant]['test_accuracy_over_floor']):.2f} the no-communication floor {floor:.3f})")
-        summary["referential"] = table
+            for m in args.messages:
+                if m == 20:
+                    continue
+                algo = {"entropy_schedule": "constant", **overrides}
+                cfg = experiment("referential", {**env, "num_messages": m}, algo, {"head_hidden": args.head_hidden}, seed)
+                runs[(f"baseline_M{m}", seed)] = run(out / "runs" / f"referential_baseline_M{m}_s{seed}.jsonl", cfg,
+                                                     args.epochs, log)
+        plot_referential({k: v for k, v in runs.items() if k[0] in VARIANTS}, out, floor)
+        summary["referential"] = referential_table(runs, args.variants, args.seeds, floor, log)
+        if args.messages:
+            def key(m, seed):  # the |M| = 20 baseline is the main baseline run
+                return ("baseline", seed) if m == 20 else (f"baseline_M{m}", seed)
+
+            sizes = {(f"M{m}", seed): runs[key(m, seed)] for m in args.messages for seed in args.seeds
+                     if key(m, seed) in runs}
+            summary["message_set_size"] = referential_table(sizes, [f"M{m}" for m in args.messages], args.seeds,
+                                                            floor, log)
+            plot_message_sizes({m: [sizes[(f"M{m}", seed)] for seed in args.seeds if (f"M{m}", seed) in sizes]
+                                for m in args.messages}, out)
+        (out / "summary_referential.json").write_text(json.dumps(summary, indent=1))
     if not args.skip_carousel:
         e = args.carousel_e
-        iterations = int(np.ceil(3 * e / (32 * args.carousel_steps)))
-        cenv = {"dataset": "digits", "num_messages": 20, "num_pairs": 4, "episodes_per_partner": e,
-                "eval_batch_size": 500}
+        iterations = int(np.ceil(3 * e / (batch * args.carousel_steps)))
+        cenv = {**env, "num_pairs": 4, "episodes_per_partner": e, "eval_batch_size": 500}
         cruns, stats = {}, {}
-        for variant, model in {"single_head": {"multi_head": False}, "multi_head": {"multi_head": True},
-                               "multi_head_copy": {"multi_head": True, "head_init": "copy"}}.items():
+        models = {"single_head": {"multi_head": False}, "multi_head": {"multi_head": True},
+                  "multi_head_copy": {"multi_head": True, "head_init": "copy"}}
+        for variant in args.carousel_variants:
             algo = {"updates_per_iteration": args.carousel_steps, "eval_games": 200, "pairwise_games": 100, **overrides}
-            cfg = experiment("carousel", cenv, algo, {"head_hidden": args.head_hidden, **model}, 0)
+            cfg = experiment("carousel", cenv, algo, {"head_hidden": args.head_hidden, **models[variant]}, 0)
             path = out / "runs" / f"carousel_{variant}.jsonl"
             rows = run(path, cfg, iterations, log)
             cruns[variant] = rows
             history = _pairwise_history(rows)
             plot_heatmaps(history, out / f"carousel_{variant}_heatmaps.png", f"{variant}: pairwise reward")
-            pre = [r["train_reward"] for r in rows if e - 32 * args.carousel_steps * 2 <= r["episodes"] <= e]
-            back = [r["train_reward"] for r in rows if 2 * e < r["episodes"] <= 2 * e + 32 * args.carousel_steps * 2]
+            window = batch * args.carousel_steps * 2
+            pre = [r["train_reward"] for r in rows if e - window <= r["episodes"] <= e]
+            back = [r["train_reward"] for r in rows if 2 * e < r["episodes"] <= 2 * e + window]
+            second = [r for r in rows if e < r["episodes"] <= 2 * e]
             stats[variant] = {"reward_before_rotation": float(np.mean(pre)), "reward_on_return": float(np.mean(back)),
+                              "reward_end_of_second_partner": float(np.mean([r["train_reward"] for r in second[-2:]])),
+                              "episodes_to_0.5_with_second_partner": next(
+                                  (r["episodes"] - e for r in second if r["train_reward"] >= 0.5), None),
                               "pairwise": history}
             log(f"carousel {variant}: reward before rotation {stats[variant]['reward_before_rotation']:.3f}, "
                 f"right after returning {stats[variant]['reward_on_return']:.3f}")
         plot_carousel(cruns, out, e)
         summary["carousel"] = stats
+        (out / "summary_carousel.json").write_text(json.dumps(summary, indent=1))
     summary["wall_s"] = time.perf_counter() - t_start
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
     log(f"done in {summary['wall_s']:.0f}s")
+
+
+def plot_message_sizes(runs: dict, out: Path) -> None:
+    """Validation accuracy and c(B) vs epoch for each |M| (thesis Fig. 5.8)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
+    for i, (m, seeds) in enumerate(sorted(runs.items())):
+        for j, rows in enumerate(seeds):
+            e = [r["epoch"] for r in rows]
+            kw = dict(color=f"C{i}", alpha=0.8, lw=1, label=f"|M| = {m}" if j == 0 else None)
+            axes[0].plot(e, [r["validation_accuracy"] for r in rows], **kw)
+            axes[1].plot(e, [r["effective_cardinality"] for r in rows], **kw)
+    for ax, title in zip(axes, ("validation accuracy (greedy)", "effective cardinality c(B)")):
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel("epoch")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "message_set_size.png", dpi=110)
+    plt.close(fig)
 
 
 def _pairwise_history(rows):

@@ -35,6 +35,12 @@ class EcclesSection:
     """REINFORCE baseline subtracted from the +1/-1 rewards: ``none`` (the author's
     code) or ``batch_mean`` (each agent's mean reward over its batch; lowers the
     variance of the policy gradient, not its expectation up to O(1/B))."""
+    loss_reduction: Literal["sum", "mean"] = "sum"
+    """How the per-game terms (REINFORCE, positive signalling, positive listening,
+    the message-free cross-entropy) combine over a batch: ``sum`` (the author's
+    code) or ``mean`` (each divided by the batch size). The listener's entropy
+    bonus is a batch mean either way, so ``mean`` makes ``listener_entropy_coeff``
+    a per-game weight; with ``sum`` its effective weight is divided by the batch size."""
     ps_coeff: float = 0.1
     """Weight of the positive-signalling term in the speaker loss."""
     entropy_weight: float = 32.0
@@ -80,7 +86,7 @@ class EcclesSection:
 
     def learner_config(self) -> dict:
         """The loss settings the Learner reads (``learner_config_dict``)."""
-        keys = ("reward_baseline", "ps_coeff", "entropy_weight", "entropy_target_weight", "entropy_target", "entropy_schedule",
+        keys = ("reward_baseline", "loss_reduction", "ps_coeff", "entropy_weight", "entropy_target_weight", "entropy_target", "entropy_schedule",
                 "entropy_schedule_epochs", "pl_coeff", "ce_coeff", "listener_entropy_coeff")
         return {k: getattr(self, k) for k in keys}
 

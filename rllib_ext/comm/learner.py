@@ -13,7 +13,8 @@ listener::
           - entropy_coeff * mean_i H(pi_l(.|o_i, m_i))
 
 (:mod:`rllib_ext.comm.biases` has each term; all are sums over the batch except
-the listener's entropy bonus, a batch mean, as in the author's code). The message reaches the
+the listener's entropy bonus, a batch mean, as in the author's code; with
+``loss_reduction: mean`` the sums are divided by the batch size). The message reaches the
 listener as a one-hot observation of a sampled symbol: no gradient crosses
 the channel. ``lambda(t)`` follows the configured schedule in training
 epochs; the driver passes ``t`` in the ``timesteps`` dict of every update
@@ -56,12 +57,13 @@ class EcclesLearner(TorchLearner):
         actions, rewards = batch[Columns.ACTIONS], batch[Columns.REWARDS].float()
         if c.get("reward_baseline", "none") == "batch_mean":
             rewards = rewards - rewards.mean()
-        policy_loss = biases.reinforce_loss(logits, actions, rewards)
+        scale = 1.0 / logits.shape[0] if c.get("loss_reduction", "sum") == "mean" else 1.0
+        policy_loss = scale * biases.reinforce_loss(logits, actions, rewards)
         entropy = biases.categorical_entropy(logits)
         if isinstance(module, ListenerModule):
             free = fwd_out[NO_MESSAGE_LOGITS]
-            pl = biases.positive_listening_loss(logits, free)
-            ce = biases.no_message_cross_entropy(logits, free)
+            pl = scale * biases.positive_listening_loss(logits, free)
+            ce = scale * biases.no_message_cross_entropy(logits, free)
             total = (policy_loss + c["pl_coeff"] * pl + c["ce_coeff"] * ce
                      - c["listener_entropy_coeff"] * entropy.mean())
             self.metrics.log_dict({"policy_loss": policy_loss, "positive_listening_loss": pl,
@@ -69,7 +71,7 @@ class EcclesLearner(TorchLearner):
                                   key=module_id, window=1)
             return total
         weight = self.current_entropy_weight()
-        ps = biases.positive_signalling_loss(logits, weight, c["entropy_target_weight"], c["entropy_target"])
+        ps = scale * biases.positive_signalling_loss(logits, weight, c["entropy_target_weight"], c["entropy_target"])
         total = policy_loss + c["ps_coeff"] * ps
         self.metrics.log_dict({"policy_loss": policy_loss, "positive_signalling_loss": ps,
                                "entropy": entropy.mean(), "batch_mean_entropy": biases.batch_mean_entropy(logits),

@@ -1,11 +1,10 @@
 """Real RLlib/Tune runs of the Eccles learner through the CLI: referential train + evaluate, carousel, bad input.
 
-The learning assertion is a learning signal, not communication: in a short run
-on 2 shared cores the listener learns its own label's share of the sum (the
-no-communication strategy), so greedy accuracy beats chance (1/19), the
-training reward rises and the listener's entropy falls; accuracy above the
-no-communication floor (~0.1) was not reached even in the benchmark's
-100-epoch runs (docs/results/referential.md).
+The fixture's short run (the author's weights, 160 gradient steps) checks a
+learning signal only: greedy accuracy beats chance (1/19), the training reward
+rises and the listener's entropy falls. Communication itself is checked with
+the shipped tuned digits preset, which must beat the no-communication floor
+(docs/results/referential.md).
 """
 
 import json
@@ -126,3 +125,24 @@ def test_bad_configs_exit_2_naming_the_key(tmp_path, capsys, extra, match):
 
     assert main(["train", str(write(tmp_path)), *extra]) == 2
     assert match in capsys.readouterr().err
+
+
+def test_tuned_preset_learns_to_communicate_on_digits(tmp_path):
+    """The shipped digits preset (our tuned learner) makes the listener use the messages.
+
+    Above the no-communication floor (~0.10 on this split: the listener's own label
+    plus the most likely partner digit) only a listener that decodes the speaker's
+    messages can score; I(M;D) > 1 nat says the speaker's messages name its digit.
+    """
+    out = coopmarl("train", "tune_configs/referential/eccles_digits.yaml", "--json",
+                   "--set", "training.iterations=90", "--set", "training.checkpoint_every=90",
+                   "--set", "algorithm.eval_games=500", "--set", f"training.output_dir={tmp_path}",
+                   "--set", "training.name=tuned")
+    assert out.returncode == 0, out.stderr[-3000:]
+    history = rows(json.loads(out.stdout.strip().splitlines()[-1])["best_trial_dir"])
+    last = history[-1]["comm"]
+    floor = 0.11
+    assert last["validation_accuracy"] > 2.5 * floor, [r["comm"]["validation_accuracy"] for r in history[::10]]
+    assert last["test_accuracy"] > 2.5 * floor
+    assert last["mutual_information"] > 1.0
+    assert history[-1]["comm"]["train_reward"] > history[0]["comm"]["train_reward"] + 0.3

@@ -3,8 +3,8 @@
 # term and positive listening stay).
 #   coopmarl train tune_configs/referential/eccles_digits_no_entropy.yaml
 #   coopmarl tune  tune_configs/referential/eccles_digits_no_entropy.yaml     # |M| x seed grid
-# One iteration = one epoch of the 1,412-image training split (45 gradient steps
-# of 32 games). Scaled down from the thesis (500 epochs of 55k MNIST images):
+# One iteration = one epoch of the 1,412-image training split (23 gradient steps
+# of 64 games). Scaled down from the thesis (500 epochs of 55k MNIST images):
 # 200 epochs here, heads 256 wide instead of 1024 (8x8 inputs give 256 features).
 env:
   name: referential
@@ -16,9 +16,15 @@ env:
     eval_batch_size: 1000 # games per `coopmarl evaluate` episode
 algorithm:
   name: eccles
-  batch_size: 32
-  lr: 3.0e-4
+  batch_size: 64
+  lr: 1.0e-3
   grad_clip: 1.0
+  # Our tuned learner (docs/results/referential.md); the section defaults are the
+  # author's weights (batch 32, lr 3e-4, ps_coeff 0.1, listener entropy 0.03 summed).
+  reward_baseline: batch_mean   # REINFORCE baseline: each agent's batch-mean reward
+  loss_reduction: mean          # per-game terms averaged over the batch, not summed
+  ps_coeff: 1.0                 # positive signalling weight (author: 0.1)
+  listener_entropy_coeff: 0.2   # per-game listener entropy bonus (author: 0.03 / batch)
   entropy_schedule: none        # lambda(t) = 0
   entropy_weight: 32.0
   entropy_schedule_epochs: 120
