@@ -2,6 +2,9 @@
 # topologies, 3 seeds each, A2C updates in the joint view (the fast path, same
 # gradient as the per-agent view), 250 iterations x 400 env steps (= 1,000 episodes,
 # a third of the thesis's 3,000) per trial.
+# Recorded finding: with 44-step minibatches these long joint runs oscillate (maintenance
+# frequency 0.5 to 9 visits per step; docs/results/maintenance_learning.md). Use
+# minibatch_size >= 100 in the joint view, or the per-agent view, for long runs.
 # IAC has no joint view; its matching run is table36_sweep.yaml with
 #   --set training.iterations=250 and a grid over model.critic: [iac].
 # Run:  coopmarl tune tune_configs/maintenance/table36_long.yaml

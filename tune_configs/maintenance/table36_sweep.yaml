@@ -1,4 +1,5 @@
 # The Table 3.6 reproduction: MAAC, convMAAC and IAC on both topologies, 3 seeds each,
+# (docs/results/maintenance_learning.md reports it with --set training.iterations=250),
 # A2C updates, 80 iterations x 400 env steps (= 320 episodes) per trial.
 # Run:  coopmarl tune tune_configs/maintenance/table36_sweep.yaml
 # then: python benchmarks/maintenance_learning.py EXPERIMENT_DIR
