@@ -100,29 +100,36 @@ def no_communication_floor(env_name, env, games=1000) -> float:
     return float(np.mean([m["accuracy"] for m in evaluate_heuristic(cfg, "no_communication", [0, 1, 2])]))
 
 
-def plot_referential(runs: dict, out: Path, floor: float) -> None:
+def plot_epoch_curves(groups: dict, metrics: tuple, path: Path, floor: float | None = None) -> None:
+    """One panel per ``(key, title)`` in ``metrics``, one line per run, coloured by group, vs epoch.
+
+    ``groups`` maps a label to its runs' per-iteration rows; ``floor`` (the
+    no-communication accuracy) is drawn on the accuracy panels.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 3, figsize=(12, 3.4))
-    colours = {"baseline": "tab:blue", "scheduled": "tab:green", "no_entropy": "tab:orange"}
-    for (variant, seed), rows in sorted(runs.items()):
-        e = [r["epoch"] for r in rows]
-        kw = dict(color=colours[variant], alpha=0.8, lw=1, label=variant if seed == min(s for v, s in runs if v == variant) else None)
-        axes[0].plot(e, [r["validation_accuracy"] for r in rows], **kw)
-        axes[1].plot(e, [r["test_accuracy"] for r in rows], **kw)
-        axes[2].plot(e, [r["effective_cardinality"] for r in rows], **kw)
-    for ax in axes[:2]:
-        ax.axhline(floor, color="k", ls=":", lw=1, label="no communication")
-    for ax, title in zip(axes, ("validation accuracy (greedy)", "test accuracy (greedy)", "effective cardinality c(B)")):
+    fig, axes = plt.subplots(1, len(metrics), figsize=(4 * len(metrics) + 1, 3.4))
+    for i, (label, runs) in enumerate(groups.items()):
+        for j, rows in enumerate(runs):
+            e = [r["epoch"] for r in rows]
+            for ax, (key, _) in zip(axes, metrics):
+                ax.plot(e, [r[key] for r in rows], color=f"C{i}", alpha=0.8, lw=1, label=label if j == 0 else None)
+    for ax, (key, title) in zip(axes, metrics):
+        if floor is not None and key.endswith("accuracy"):
+            ax.axhline(floor, color="k", ls=":", lw=1, label="no communication")
         ax.set_title(title, fontsize=9)
         ax.set_xlabel("epoch")
     axes[0].legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(out / "referential_curves.png", dpi=110)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+ACCURACY = ("validation_accuracy", "validation accuracy (greedy)")
+CARDINALITY = ("effective_cardinality", "effective cardinality c(B)")
 
 
 def plot_carousel(runs: dict, out: Path, e: int) -> None:
@@ -165,10 +172,17 @@ def plot_heatmaps(history: list[dict], path: Path, title: str) -> None:
     plt.close(fig)
 
 
-TUNED = {  # our tuned learner (docs/results/referential.md); the author's weights are the section defaults
-    "batch_size": 64, "lr": 1e-3, "reward_baseline": "batch_mean", "loss_reduction": "mean",
-    "ps_coeff": 1.0, "listener_entropy_coeff": 0.2,
-}
+#: The shipped preset whose learner settings ``--preset tuned`` uses (the author's weights are the section defaults).
+TUNED_PRESET = Path(__file__).resolve().parents[1] / "tune_configs" / "referential" / "eccles_digits.yaml"
+TUNED_KEYS = ("batch_size", "lr", "reward_baseline", "loss_reduction", "ps_coeff", "listener_entropy_coeff")
+
+
+def tuned_overrides() -> dict:
+    """Our tuned learner settings, read from the shipped digits preset (docs/results/referential.md)."""
+    import yaml
+
+    algorithm = yaml.safe_load(TUNED_PRESET.read_text())["algorithm"]
+    return {k: algorithm[k] for k in TUNED_KEYS}
 
 
 def epochs_to(rows: list[dict], threshold: float) -> float | None:
@@ -206,7 +220,7 @@ def main() -> None:
     p.add_argument("--dataset", default="digits", choices=["digits", "mnist", "kmnist", "fashion"])
     p.add_argument("--data-dir", default=None, help="IDX directory for the MNIST family (e.g. ../shared/data/mnist)")
     p.add_argument("--preset", default="tuned", choices=["tuned", "author"],
-                   help="learner weights: ours (TUNED) or the author's (the config defaults)")
+                   help="learner weights: ours (the shipped eccles_digits.yaml preset) or the author's (the config defaults)")
     p.add_argument("--epochs", type=int, default=60, help="referential iterations (1 epoch each)")
     p.add_argument("--schedule-epochs", type=float, default=36, help="c of the linear schedule")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
@@ -235,7 +249,7 @@ def main() -> None:
         print(f"[{time.perf_counter() - t_start:7.0f}s] {msg}", flush=True)
 
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    overrides = {**(TUNED if args.preset == "tuned" else {}), **json.loads(args.algorithm)}
+    overrides = {**(tuned_overrides() if args.preset == "tuned" else {}), **json.loads(args.algorithm)}
     batch = int(overrides.get("batch_size", 32))
     summary = {"args": vars(args), "algorithm_overrides": overrides}
     if not args.skip_throughput:
@@ -261,7 +275,9 @@ def main() -> None:
                 cfg = experiment("referential", {**env, "num_messages": m}, algo, {"head_hidden": args.head_hidden}, seed)
                 runs[(f"baseline_M{m}", seed)] = run(out / "runs" / f"referential_baseline_M{m}_s{seed}.jsonl", cfg,
                                                      args.epochs, log)
-        plot_referential({k: v for k, v in runs.items() if k[0] in VARIANTS}, out, floor)
+        plot_epoch_curves({v: [runs[(v, seed)] for seed in args.seeds] for v in args.variants},
+                          (ACCURACY, ("test_accuracy", "test accuracy (greedy)"), CARDINALITY),
+                          out / "referential_curves.png", floor)
         summary["referential"] = referential_table(runs, args.variants, args.seeds, floor, log)
         if args.messages:
             def key(m, seed):  # the |M| = 20 baseline is the main baseline run
@@ -271,8 +287,9 @@ def main() -> None:
                      if key(m, seed) in runs}
             summary["message_set_size"] = referential_table(sizes, [f"M{m}" for m in args.messages], args.seeds,
                                                             floor, log)
-            plot_message_sizes({m: [sizes[(f"M{m}", seed)] for seed in args.seeds if (f"M{m}", seed) in sizes]
-                                for m in args.messages}, out)
+            plot_epoch_curves({f"|M| = {m}": [sizes[(f"M{m}", seed)] for seed in args.seeds if (f"M{m}", seed) in sizes]
+                               for m in sorted(args.messages)}, (ACCURACY, CARDINALITY),
+                              out / "message_set_size.png")
         (out / "summary_referential.json").write_text(json.dumps(summary, indent=1))
     if not args.skip_carousel:
         e = args.carousel_e
@@ -305,29 +322,6 @@ def main() -> None:
         (out / "summary_carousel.json").write_text(json.dumps(summary, indent=1))
     summary["wall_s"] = time.perf_counter() - t_start
     log(f"done in {summary['wall_s']:.0f}s")
-
-
-def plot_message_sizes(runs: dict, out: Path) -> None:
-    """Validation accuracy and c(B) vs epoch for each |M| (thesis Fig. 5.8)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
-    for i, (m, seeds) in enumerate(sorted(runs.items())):
-        for j, rows in enumerate(seeds):
-            e = [r["epoch"] for r in rows]
-            kw = dict(color=f"C{i}", alpha=0.8, lw=1, label=f"|M| = {m}" if j == 0 else None)
-            axes[0].plot(e, [r["validation_accuracy"] for r in rows], **kw)
-            axes[1].plot(e, [r["effective_cardinality"] for r in rows], **kw)
-    for ax, title in zip(axes, ("validation accuracy (greedy)", "effective cardinality c(B)")):
-        ax.set_title(title, fontsize=9)
-        ax.set_xlabel("epoch")
-    axes[0].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out / "message_set_size.png", dpi=110)
-    plt.close(fig)
 
 
 def _pairwise_history(rows):
