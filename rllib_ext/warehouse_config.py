@@ -39,6 +39,12 @@ class WarehouseModelSection:
     """Add ``w_d * distance(here, target) + w_w * [target == here]`` to each worker's
     logits, with learnable scalars ``w_d, w_w`` (ours, not the thesis's: gives the
     MLP a per-action feature it otherwise has to learn per output unit)."""
+    action_features: bool = False
+    """Give each worker per-target features (distance, waiting at an open line, requests by AGVs,
+    meeting time, other workers heading there; :meth:`rllib_ext.warehouse_env.WarehouseFeatures.action_features`)
+    and add a small shared scorer of them to its logits (ours, not the thesis's)."""
+    action_scorer_hidden: int = 32
+    """Width of the hidden layer of that per-target scorer."""
     distance_bias_init: float = 0.0
     """Initial ``w_d`` (per normalised distance; 0 = the thesis's network at initialisation)."""
     wait_bias_init: float = 0.0
@@ -49,6 +55,7 @@ class WarehouseModelSection:
             value = getattr(self, name)
             require(len(value) >= 1 and all(w >= 1 for w in value), name, value,
                     "must be a non-empty list of widths >= 1")
+        require(self.action_scorer_hidden >= 1, "action_scorer_hidden", self.action_scorer_hidden, "must be >= 1")
         for name in ("distance_bias_init", "wait_bias_init"):
             value = getattr(self, name)
             require(abs(value) < 1e3, name, value, "must be a finite number of magnitude < 1000")

@@ -58,6 +58,10 @@ from rllib_ext.warehouse_config import WarehouseModelSection
 
 ENV_NAME = "coopmarl_warehouse"
 MANAGER_PREFIX = "mgr_"
+#: Per-target features per worker with ``model.action_features`` (see :meth:`WarehouseFeatures.action_features`).
+ACTION_FEATURES = 8
+#: Per-sector features of a manager head with ``model.action_features`` (see :meth:`WarehouseFeatures.sector_features`).
+SECTOR_FEATURES = 2 + 2 * ACTION_FEATURES
 #: Per-episode metrics put in the last info of ``agv_0`` (Table 4.1 columns and extras).
 EPISODE_METRICS = ("agv_pick_rate", "picker_pick_rate", "agv_distance_m", "picker_distance_m", "agv_idle_s",
                    "picker_idle_s", "episode_time_s", "orders_delivered", "completed", "warehouse_steps",
@@ -131,6 +135,82 @@ class WarehouseFeatures:
         return np.concatenate([np.ones(1, np.float32) if i < V else np.zeros(1, np.float32), ident,
                                self.xy[c["cur"][i]], *own, c["pos"], c["moving"], sec]).astype(np.float32)
 
+    def action_features(self, c: dict[str, np.ndarray], i: int) -> np.ndarray:
+        """``[A, ACTION_FEATURES]`` per-target features of worker ``i`` (``model.action_features``; ours).
+
+        Distances are shortest paths normalised by the layout's largest one.
+        AGV (targets: every location): ``distance``, ``wait at an open line``
+        (own location holding one of its order's open lines), ``wait elsewhere``,
+        ``open line``, ``station and order complete``, ``nearest picker``
+        (distance from the nearest picker's node), ``pickers there`` (pickers at
+        or heading to it), ``open line x nearest picker``. Picker (targets: item
+        locations): ``distance``, ``here``, ``here and an AGV waits here``,
+        ``AGVs waiting`` (at rest there with the line open), ``AGVs heading``
+        there with the line open, ``meeting time`` (max of its own and the
+        soonest such AGV's distance; 1 where none), ``other pickers there``,
+        ``requested`` (some AGV waits or heads there).
+        """
+        core = self.core
+        V = core.V
+        A = int(core.max_target[i])
+        scale = self.dist_scale
+        d_me = core.dist[core.node[i], :A].astype(np.float32) / scale
+        here = np.zeros(A, dtype=np.float32)
+        if c["cur"][i] < A:
+            here[c["cur"][i]] = 1.0
+        tgt = np.where(core.target >= 0, core.target, c["cur"])
+        if i < V:
+            lines = core.open_lines()[i]
+            open_ = np.zeros(A, dtype=np.float32)
+            open_[lines[lines >= 0]] = 1.0
+            station = np.zeros(A, dtype=np.float32)
+            if c["complete"][i]:
+                station[self.core.layout.stations[self.core.layout.stations < A]] = 1.0
+            picker_eta = (core.dist[core.node[V:], :A].min(axis=0).astype(np.float32) / scale)
+            pickers_there = np.bincount(tgt[V:][tgt[V:] < A], minlength=A)[:A].astype(np.float32)
+            return np.stack([d_me, here * open_, here * (1.0 - open_), open_, station, picker_eta,
+                             pickers_there, open_ * picker_eta], axis=1)
+        waiting = np.zeros(A, dtype=np.float32)
+        heading = np.zeros(A, dtype=np.float32)
+        eta = np.full(A, np.inf, dtype=np.float32)
+        for v in range(V):
+            loc = int(tgt[v])
+            if loc >= A or not (core.need[v] & (core.order_items[v] == loc)).any():
+                continue
+            if core.target[v] < 0:
+                waiting[loc] += 1.0
+                eta[loc] = 0.0
+            else:
+                heading[loc] += 1.0
+                eta[loc] = min(eta[loc], core.remaining[v] / scale)
+        requested = ((waiting + heading) > 0).astype(np.float32)
+        meet = np.where(requested > 0, np.minimum(np.maximum(d_me, eta), 1.0), 1.0).astype(np.float32)
+        others = np.delete(tgt[V:], i - V)
+        others_there = np.bincount(others[others < A], minlength=A)[:A].astype(np.float32)
+        return np.stack([d_me, here, here * (waiting > 0), waiting, heading, meet, others_there, requested], axis=1)
+
+    def sector_features(self, c: dict[str, np.ndarray], i: int, legal: np.ndarray) -> np.ndarray:
+        """``[S, SECTOR_FEATURES]`` per-sector summary of worker ``i``'s legal targets (manager input; ours).
+
+        Per sector: ``[is AGV, legal targets there / 10, min over them of each
+        action feature, max over them of each action feature]`` (zeros where
+        the sector holds no legal target).
+        """
+        f = self.action_features(c, i)
+        sec = self.sector[: f.shape[0]]
+        out = np.zeros((self.S, SECTOR_FEATURES), dtype=np.float32)
+        out[:, 0] = float(i < self.core.V)
+        k = f.shape[1]
+        for s in range(self.S):
+            rows = legal & (sec == s)
+            n = int(rows.sum())
+            if n:
+                g = f[rows]
+                out[s, 1] = n / 10.0
+                out[s, 2 : 2 + k] = g.min(axis=0)
+                out[s, 2 + k :] = g.max(axis=0)
+        return out
+
     def distances(self, i: int) -> np.ndarray:
         core = self.core
         return (core.dist[core.node[i], : int(core.max_target[i])] / self.dist_scale).astype(np.float32)
@@ -160,17 +240,26 @@ class WarehouseMultiAgentEnv(MultiAgentEnv):
         for i, w in enumerate(self.workers):
             n = int(core.max_target[i])
             dim = f.agv_dim if core.is_agv[i] else f.picker_dim
-            obs_spaces[w] = gym.spaces.Dict({
+            spaces = {
                 "observations": gym.spaces.Box(-1.0, 2.0, (dim,), np.float32),
                 "action_mask": gym.spaces.Box(0, 1, (n,), np.int8),
                 "distance": gym.spaces.Box(0.0, 1.0, (n,), np.float32),
-            })
+            }
+            if self.model.action_features:
+                spaces["action_features"] = gym.spaces.Box(0.0, float(max(core.W, 1)), (n, ACTION_FEATURES),
+                                                           np.float32)
+            obs_spaces[w] = gym.spaces.Dict(spaces)
             act_spaces[w] = gym.spaces.Discrete(n)
         manager_space = gym.spaces.Dict({
             "observations": gym.spaces.Box(-1.0, 2.0, (f.global_dim,), np.float32),
             "worker": gym.spaces.Box(0.0, 1.0, (W,), np.float32),
             "action_mask": gym.spaces.Box(0, 1, (self.S,), np.int8),
         })
+        if self.model.action_features:
+            manager_space = gym.spaces.Dict({
+                **manager_space.spaces,
+                "sector_features": gym.spaces.Box(0.0, float(max(core.W, core.n_locations)),
+                                                  (self.S, SECTOR_FEATURES), np.float32)})
         for m in self.managers:
             obs_spaces[m] = manager_space
             act_spaces[m] = gym.spaces.Discrete(self.S)
@@ -288,6 +377,8 @@ class WarehouseMultiAgentEnv(MultiAgentEnv):
             else:
                 sector_mask = np.ones(self.S, dtype=np.int8)
             out[self.managers[i]] = {"observations": g, "worker": onehot, "action_mask": sector_mask}
+            if self.model.action_features:
+                out[self.managers[i]]["sector_features"] = f.sector_features(c, int(i), masks[i])
         return out
 
     def _worker_obs(self, sectors: np.ndarray | None, which: np.ndarray | None = None, count: bool = True):
@@ -309,6 +400,8 @@ class WarehouseMultiAgentEnv(MultiAgentEnv):
             name = self.workers[i]
             obs[name] = {"observations": f.worker_obs(c, int(i), sector), "action_mask": mask.astype(np.int8),
                          "distance": f.distances(int(i))}
+            if self.model.action_features:
+                obs[name]["action_features"] = f.action_features(c, int(i))
             infos[name] = {"sector": -1 if sector is None else sector, "sector_fallback": fallback}
         return obs, infos
 

@@ -45,7 +45,7 @@ def module_specs(env: WarehouseMultiAgentEnv, model: WarehouseModelSection) -> d
     worker_cfg = {
         "worker_hidden": list(model.worker_hidden), "critic_hidden": list(model.critic_hidden),
         "distance_bias": model.distance_bias, "distance_bias_init": model.distance_bias_init,
-        "wait_bias_init": model.wait_bias_init,
+        "wait_bias_init": model.wait_bias_init, "action_scorer_hidden": model.action_scorer_hidden,
     }
     specs = {}
     for mid, agent in (("agv", "agv_0"), ("picker", "picker_0")):
@@ -56,7 +56,8 @@ def module_specs(env: WarehouseMultiAgentEnv, model: WarehouseModelSection) -> d
         specs["manager"] = RLModuleSpec(
             module_class=ManagerActorCritic, observation_space=env.observation_spaces[agent],
             action_space=env.action_spaces[agent],
-            model_config={"manager_hidden": list(model.manager_hidden), "num_workers": env.core.W},
+            model_config={"manager_hidden": list(model.manager_hidden), "num_workers": env.core.W,
+                          "action_scorer_hidden": model.action_scorer_hidden},
         )
     return specs
 

@@ -41,6 +41,11 @@ class AlphaZeroSection:
     greedy_after: int = 50
     """From this iteration on (0-based) self-play plays the most visited move; before it, a move
     sampled in proportion to the visit counts (authors' code: 50)."""
+    root_noise_alpha: float = 0.0
+    """Dirichlet concentration of the noise mixed into each self-play move's root priors (AlphaZero's
+    exploration; 0: off, as in the thesis and the authors' code). Evaluation never adds noise."""
+    root_noise_fraction: float = 0.25
+    """Weight of that noise: ``P <- (1 - fraction) P + fraction Dir(alpha)`` (AlphaZero: 0.25)."""
     sample_window: int = 1
     """Train on the samples of the last this-many iterations (1: only the current iteration's)."""
     lr: float = 1e-3
@@ -72,6 +77,9 @@ class AlphaZeroSection:
         require(0.0 < self.alpha <= 1.0, "alpha", self.alpha, "must be in (0, 1] (0.75 = 75th percentile)")
         require(self.episodes_per_iteration >= 1, "episodes_per_iteration", self.episodes_per_iteration, "must be >= 1")
         require(self.greedy_after >= 0, "greedy_after", self.greedy_after, "must be >= 0")
+        require(self.root_noise_alpha >= 0, "root_noise_alpha", self.root_noise_alpha, "must be >= 0 (0: no noise)")
+        require(0 < self.root_noise_fraction <= 1, "root_noise_fraction", self.root_noise_fraction,
+                "must be in (0, 1]")
         require(self.sample_window >= 1, "sample_window", self.sample_window, "must be >= 1")
         require(self.lr > 0, "lr", self.lr, "must be > 0")
         require(self.batch_size >= 1, "batch_size", self.batch_size, "must be >= 1")
@@ -80,6 +88,11 @@ class AlphaZeroSection:
                 "must be a non-empty list of channel counts >= 1")
         require(self.blocks_per_stage >= 0, "blocks_per_stage", self.blocks_per_stage, "must be >= 0")
         require(self.hidden >= 1, "hidden", self.hidden, "must be >= 1")
+
+    @property
+    def root_noise(self) -> Optional[tuple[float, float]]:
+        """``(alpha, fraction)`` for self-play, or None when the noise is off."""
+        return (self.root_noise_alpha, self.root_noise_fraction) if self.root_noise_alpha > 0 else None
 
     @property
     def simulations_for_evaluation(self) -> int:

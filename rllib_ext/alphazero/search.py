@@ -63,11 +63,17 @@ class NetworkTree(Tree):
     """A :class:`~envs.binpack.mcts.Tree` whose leaves are valued in batches (see module doc)."""
 
     def __init__(self, core: BinPackCore, config: MCTSConfig, terminal_value: Callable[[float], float],
-                 rng: random.Random | None = None):
+                 rng: random.Random | None = None, root_noise: tuple[float, float] | None = None,
+                 noise_rng: np.random.Generator | None = None):
         if config.rule != "puct":
             raise ValueError(f"rule: {config.rule!r}; the network-guided search needs 'puct'")
+        if root_noise is not None and not (root_noise[0] > 0 and 0 < root_noise[1] <= 1):
+            raise ValueError(f"root_noise: {root_noise!r}; needs (alpha > 0, 0 < fraction <= 1)")
         super().__init__(core, _no_evaluator, config, rng)
         self.terminal_value = terminal_value
+        self.root_noise = root_noise
+        self._noise_rng = noise_rng if noise_rng is not None else np.random.default_rng(0)
+        self._noised: Optional[Node] = None  # the root whose priors carry this move's noise
         self.cache: dict[tuple, tuple[np.ndarray, float]] = {}
         self._pending: Optional[tuple[list[tuple[Node, int]], Node]] = None
         self.pending_observation: Optional[np.ndarray] = None
@@ -90,6 +96,7 @@ class NetworkTree(Tree):
         node, path = self.root, []
         if not node.expanded:
             return self._open(path, node)
+        self._noise_root()
         while not node.terminal:
             j = self._select(node)
             path.append((node, j))
@@ -140,6 +147,23 @@ class NetworkTree(Tree):
         p = np.asarray(priors, dtype=np.float64)[node.actions]
         s = p.sum()
         node.priors = p / s if s > 0 else np.full(len(node.actions), 1.0 / len(node.actions))
+        if node is self.root:
+            self._noise_root()
+
+    def _noise_root(self) -> None:
+        """Mix Dirichlet(alpha) noise into the root's priors, once per root (AlphaZero's self-play exploration).
+
+        ``P <- (1 - fraction) P + fraction Dir(alpha)`` over the root's searched
+        actions. A reused subtree's root gets fresh noise when it becomes the root;
+        nodes below the root keep the network's priors.
+        """
+        root = self.root
+        if self.root_noise is None or root is self._noised or root.terminal or getattr(root, "priors", None) is None:
+            return
+        alpha, fraction = self.root_noise
+        noise = self._noise_rng.dirichlet(np.full(len(root.actions), alpha))
+        root.priors = (1.0 - fraction) * root.priors + fraction * noise
+        self._noised = root
 
     @staticmethod
     def _backup(path: list[tuple[Node, int]], value: float) -> None:
@@ -194,15 +218,19 @@ def choose(tree: NetworkTree, greedy: bool, rng: np.random.Generator) -> int:
 def play(cores: Sequence[BinPackCore], config: MCTSConfig, num_simulations: int, evaluate: BatchEvaluator,
          terminal_value: Callable[[float], float], greedy: bool, rng: np.random.Generator,
          on_move: Callable[[int, np.ndarray, np.ndarray, np.ndarray], None] | None = None,
-         on_end: Callable[[int], None] | None = None) -> None:
+         on_end: Callable[[int], None] | None = None, root_noise: tuple[float, float] | None = None) -> None:
     """Play every core's loaded episode to the end with network-guided search, in lockstep.
 
     ``on_move(game, observation, mask, visit_distribution)`` is called before each
     move (the training sample); ``on_end(game)`` when a game's packing is finished
     (the core is then at the final state). ``greedy``: most-visited moves, or
-    moves sampled in proportion to the visit counts.
+    moves sampled in proportion to the visit counts. ``root_noise``:
+    ``(alpha, fraction)`` of the Dirichlet noise mixed into each move's root
+    priors (self-play exploration), or None.
     """
-    trees = [NetworkTree(core, config, terminal_value, random.Random(int(rng.integers(1 << 31))))
+    trees = [NetworkTree(core, config, terminal_value, random.Random(int(rng.integers(1 << 31))),
+                         root_noise=root_noise,
+                         noise_rng=None if root_noise is None else np.random.default_rng(int(rng.integers(1 << 31))))
              for core in cores]
     active = list(range(len(trees)))
     for i in list(active):

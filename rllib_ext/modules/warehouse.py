@@ -65,6 +65,11 @@ class WorkerActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
         if self.use_distance_bias:
             self.distance_weight = nn.Parameter(torch.tensor(float(cfg.get("distance_bias_init", 0.0))))
             self.wait_weight = nn.Parameter(torch.tensor(float(cfg.get("wait_bias_init", 0.0))))
+        self.use_action_features = "action_features" in self.observation_space.spaces
+        if self.use_action_features:
+            k = int(self.observation_space["action_features"].shape[-1])
+            width = int(cfg.get("action_scorer_hidden", 32))
+            self.action_scorer = nn.Sequential(nn.Linear(k, width), nn.ReLU(), nn.Linear(width, 1))
         if not self.inference_only:
             critic_hidden = list(cfg.get("critic_hidden", (64, 64)))
             self.critic = nn.Sequential(mlp([obs_dim] + critic_hidden), nn.Linear(critic_hidden[-1], 1))
@@ -75,6 +80,8 @@ class WorkerActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
         if self.use_distance_bias:
             d = obs["distance"]
             x = x + self.distance_weight * d + self.wait_weight * (d == 0).to(x.dtype)
+        if self.use_action_features:
+            x = x + self.action_scorer(obs["action_features"]).squeeze(-1)
         return mask_logits(x, obs["action_mask"])
 
     def _forward(self, batch: dict[str, Any], **kwargs) -> dict[str, Any]:
@@ -103,6 +110,11 @@ class ManagerActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
         self.num_sectors = int(self.action_space.n)
         self.trunk = mlp([obs_dim] + hidden)
         self.pi = nn.Linear(hidden[-1], self.num_workers * self.num_sectors)
+        self.use_sector_features = "sector_features" in self.observation_space.spaces
+        if self.use_sector_features:
+            k = int(self.observation_space["sector_features"].shape[-1])
+            width = int(cfg.get("action_scorer_hidden", 32))
+            self.sector_scorer = nn.Sequential(nn.Linear(k, width), nn.ReLU(), nn.Linear(width, 1))
         if not self.inference_only:
             self.critic = nn.Linear(hidden[-1], self.num_workers)
 
@@ -115,6 +127,8 @@ class ManagerActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
         all_heads = self.pi(h).reshape(*h.shape[:-1], self.num_workers, self.num_sectors)
         idx = worker[..., None, None].expand(*worker.shape, 1, self.num_sectors)
         mine = torch.gather(all_heads, -2, idx).squeeze(-2)
+        if self.use_sector_features:
+            mine = mine + self.sector_scorer(obs["sector_features"]).squeeze(-1)
         return mask_logits(mine, obs["action_mask"])
 
     def _forward(self, batch: dict[str, Any], **kwargs) -> dict[str, Any]:

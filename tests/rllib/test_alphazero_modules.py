@@ -189,3 +189,49 @@ def test_evaluation_terminal_value_options():
     assert ranked(0.0) == ranked(0.9) == -1.0 and ranked(1.0) == 1.0  # R2 cannot tell failure from 0.9
     reward = terminal_value(AlphaZeroSection(eval_terminal_value="reward"), saturated)
     assert reward(0.0) == -1.0 and reward(0.9) == pytest.approx(0.8) and reward(1.0) == 1.0
+
+
+def _searched_tree(root_noise, seed=3):
+    core = BinPackCore(TINY)
+    core.reset(seed)
+    tree = NetworkTree(core, MCTSConfig(rule="puct", exploration=1.0), lambda r: 2 * r - 1,
+                       random.Random(0), root_noise=root_noise, noise_rng=np.random.default_rng(5))
+    from rllib_ext.alphazero.search import search
+
+    search([tree], 30, uniform_evaluator([]))
+    return tree
+
+
+def test_root_noise_perturbs_only_the_root_priors_once_per_root():
+    clean, noisy = _searched_tree(None), _searched_tree((0.3, 0.25))
+    k = len(clean.root.actions)
+    np.testing.assert_allclose(clean.root.priors, np.full(k, 1.0 / k))  # uniform evaluator, no noise
+    expected = 0.75 / k + 0.25 * np.random.default_rng(5).dirichlet(np.full(k, 0.3))
+    np.testing.assert_allclose(noisy.root.priors, expected)  # mixed exactly once over 30 simulations
+    assert noisy.root.priors.sum() == pytest.approx(1.0)
+    for child in noisy.root.children.values():  # the network's priors below the root
+        if child.expanded and not child.terminal:
+            np.testing.assert_allclose(child.priors, np.full(len(child.actions), 1.0 / len(child.actions)))
+    # the next root (a reused subtree) gets fresh noise once it is searched from
+    action = noisy.best_action()
+    noisy.advance(action)
+    from rllib_ext.alphazero.search import search
+
+    search([noisy], 5, uniform_evaluator([]))
+    if not noisy.root.terminal:
+        m = len(noisy.root.actions)
+        assert not np.allclose(noisy.root.priors, np.full(m, 1.0 / m))
+
+
+def test_root_noise_arguments_are_checked():
+    core = BinPackCore(TINY)
+    core.reset(0)
+    with pytest.raises(ValueError, match="root_noise"):
+        NetworkTree(core, MCTSConfig(rule="puct"), lambda r: r, root_noise=(0.0, 0.25))
+    from envs.common.config import ConfigError
+    from rllib_ext.alphazero.config import AlphaZeroSection
+
+    assert AlphaZeroSection().root_noise is None
+    assert AlphaZeroSection(root_noise_alpha=0.3).root_noise == (0.3, 0.25)
+    with pytest.raises(ConfigError, match="root_noise_fraction"):
+        AlphaZeroSection(root_noise_alpha=0.3, root_noise_fraction=1.5)

@@ -241,3 +241,109 @@ def test_distance_bias_prefers_near_targets_when_its_weight_is_negative():
     legal = np.flatnonzero(o["action_mask"])
     d = o["distance"][legal]
     assert int(logits.argmax()) == int(legal[np.argmin(d)])
+
+
+# ------------------------------------------------------------ per-target features
+def _run_until(env, cond, limit=400):
+    """Random masked play until ``cond(env, obs)``; returns that observation dict."""
+    rng = np.random.default_rng(0)
+    obs, _ = env.reset(seed=3)
+    for _ in range(limit):
+        if cond(env, obs):
+            return obs
+        acts = {a: int(rng.choice(np.flatnonzero(o["action_mask"]))) for a, o in obs.items()}
+        obs, _, term, trunc, _ = env.step(acts)
+        assert not term["__all__"] and not trunc["__all__"]
+    raise AssertionError("condition never met")
+
+
+def test_action_features_follow_the_core_state():
+    from rllib_ext.warehouse_env import ACTION_FEATURES
+
+    assert "action_features" not in make_env("snac").observation_spaces["agv_0"].spaces
+    env = make_env("snac", action_features=True)
+    core = env.core
+    V = core.V
+
+    def agv_on_open_line(env, obs):
+        for a in obs:
+            if a.startswith("agv"):
+                i = int(a.split("_")[1])
+                here = core.current_locations()[i]
+                if (core.need[i] & (core.order_items[i] == here)).any():
+                    return True
+        return False
+
+    obs = _run_until(env, agv_on_open_line)
+    for a, o in obs.items():
+        f = o["action_features"]
+        assert f.shape == (o["action_mask"].size, ACTION_FEATURES)
+        assert env.observation_spaces[a]["action_features"].contains(f)
+        i = env.workers.index(a)
+        np.testing.assert_allclose(f[:, 0], core.dist[core.node[i], : f.shape[0]] / env.features.dist_scale,
+                                   rtol=1e-6)
+        here = core.current_locations()[i]
+        if i < V:
+            on_line = bool((core.need[i] & (core.order_items[i] == here)).any())
+            assert f[here, 1] == float(on_line) and f[here, 2] == float(not on_line)
+            open_ids = core.open_lines()[i]
+            assert set(np.flatnonzero(f[:, 3])) == set(open_ids[open_ids >= 0].tolist())
+            assert f[:, 1].sum() + f[:, 2].sum() == 1.0  # only its own location is "wait"
+    # a picker sees the AGV that waits on its open line, and the meeting time is its own walk
+    v = next(int(a.split("_")[1]) for a in obs if a.startswith("agv") and agv_on_open_line(env, {a: None}))
+    loc = core.current_locations()[v]
+    p = V
+    f = env.features.action_features(env.features.common(), p)
+    if core.target[v] < 0:
+        assert f[loc, 3] >= 1 and f[loc, 7] == 1.0
+        assert f[loc, 5] == pytest.approx(min(core.dist[core.node[p], loc] / env.features.dist_scale, 1.0))
+    unrequested = f[:, 7] == 0
+    assert np.all(f[unrequested, 5] == 1.0) and np.all(f[unrequested, 3] == 0) and np.all(f[unrequested, 4] == 0)
+
+
+def test_action_scorer_changes_logits_and_masks_still_hold():
+    env = make_env("hsnac", action_features=True)
+    modules = build_modules(env)
+    obs, _ = env.reset(seed=1)
+    obs, *_ = env.step({m: int(np.flatnonzero(o["action_mask"])[0]) for m, o in obs.items()})
+    agvs = [o for a, o in obs.items() if a.startswith("agv")]
+    agv = modules["agv"]
+    batch = to_batch(agvs)
+    logits = agv.forward_inference({Columns.OBS: batch})[Columns.ACTION_DIST_INPUTS]
+    probs = torch.softmax(logits, -1)
+    assert torch.all(probs[batch["action_mask"] == 0] == 0.0)
+    with torch.no_grad():
+        agv.action_scorer[-1].bias.add_(0.0)
+        agv.action_scorer[-1].weight.mul_(0.0)
+        agv.action_scorer[0].weight.zero_()
+    flat = agv.forward_inference({Columns.OBS: batch})[Columns.ACTION_DIST_INPUTS]
+    # with the scorer zeroed only its constant bias remains, which softmax ignores
+    assert not torch.allclose(torch.softmax(flat, -1), probs)
+
+
+def test_manager_sector_features_summarise_the_workers_legal_targets():
+    from rllib_ext.warehouse_env import ACTION_FEATURES, SECTOR_FEATURES
+
+    env = make_env("hsnac", action_features=True)
+    obs, _ = env.reset(seed=2)
+    f = env.features
+    c = f.common()
+    masks = env.legal_masks()
+    for m, o in obs.items():
+        i = env.managers.index(m)
+        sf = o["sector_features"]
+        assert sf.shape == (env.S, SECTOR_FEATURES) and env.observation_spaces[m].contains(o)
+        legal = masks[i]
+        sec = f.sector[: legal.size]
+        af = f.action_features(c, i)
+        for s in range(env.S):
+            rows = legal & (sec == s)
+            assert sf[s, 1] == pytest.approx(rows.sum() / 10.0)
+            assert (sf[s, 1] > 0) == bool(o["action_mask"][s])  # mask_manager: sectors with a legal target
+            if rows.any():
+                np.testing.assert_allclose(sf[s, 2 : 2 + ACTION_FEATURES], af[rows].min(0))
+                np.testing.assert_allclose(sf[s, 2 + ACTION_FEATURES :], af[rows].max(0))
+    manager = build_modules(env)["manager"]
+    batch = to_batch(list(obs.values()))
+    logits = manager.forward_inference({Columns.OBS: batch})[Columns.ACTION_DIST_INPUTS]
+    assert torch.all(torch.softmax(logits, -1)[batch["action_mask"] == 0] == 0.0)
