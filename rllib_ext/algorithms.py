@@ -14,7 +14,9 @@ batch). They differ in the loss:
 
 Both learners give the actor and the critic separate Adam optimizers with
 their own learning rates (thesis Table 3.5: actor 1e-4, critic 5e-4); RLlib
-clips each optimizer's gradients by global norm (``grad_clip``).
+clips each optimizer's gradients by global norm (``grad_clip``). With
+``learner_config_dict["smdp_discount"]`` both discount per env time step
+across macro-actions (:mod:`rllib_ext.smdp`).
 
 Checkpoints written by these algorithms carry ``coopmarl_experiment.json``:
 the validated experiment config that produced them, so ``evaluate``,
@@ -33,6 +35,8 @@ from ray.rllib.algorithms.ppo.torch.ppo_torch_learner import PPOTorchLearner
 from ray.rllib.core.columns import Columns
 from ray.rllib.core.learner.learner import ENTROPY_KEY, POLICY_LOSS_KEY, VF_LOSS_KEY
 from ray.rllib.evaluation.postprocessing import Postprocessing
+
+from rllib_ext.smdp import SMDPLearnerMixin
 
 EXPERIMENT_FILE = "coopmarl_experiment.json"
 CRITIC_PREFIX = "critic"
@@ -56,11 +60,11 @@ class SeparateLRMixin:
                                     lr_or_lr_schedule=extra.get("critic_lr", config.lr))
 
 
-class CoopPPOTorchLearner(SeparateLRMixin, PPOTorchLearner):
+class CoopPPOTorchLearner(SMDPLearnerMixin, SeparateLRMixin, PPOTorchLearner):
     """RLlib's PPO loss with separate actor / critic learning rates."""
 
 
-class A2CTorchLearner(SeparateLRMixin, PPOTorchLearner):
+class A2CTorchLearner(SMDPLearnerMixin, SeparateLRMixin, PPOTorchLearner):
     """Advantage actor-critic loss (thesis Algorithm 3) on the PPO pipeline."""
 
     def compute_loss_for_module(self, *, module_id, config, batch, fwd_out):

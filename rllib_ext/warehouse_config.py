@@ -43,6 +43,11 @@ class WarehouseModelSection:
     """Give each worker per-target features (distance, waiting at an open line, requests by AGVs,
     meeting time, other workers heading there; :meth:`rllib_ext.warehouse_env.WarehouseFeatures.action_features`)
     and add a small shared scorer of them to its logits (ours, not the thesis's)."""
+    smdp_discount: bool = False
+    """Discount ``gamma ** k`` per decision lasting ``k`` warehouse steps (semi-MDP GAE,
+    :mod:`rllib_ext.smdp`; ``algorithm.gamma`` is then per 5 s step). Off: one ``gamma`` per
+    decision, whatever its length. Adds an ``elapsed`` entry (warehouse steps since the agent's
+    previous observation) to every observation."""
     action_scorer_hidden: int = 32
     """Width of the hidden layer of that per-target scorer."""
     distance_bias_init: float = 0.0

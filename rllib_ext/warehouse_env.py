@@ -263,6 +263,10 @@ class WarehouseMultiAgentEnv(MultiAgentEnv):
         for m in self.managers:
             obs_spaces[m] = manager_space
             act_spaces[m] = gym.spaces.Discrete(self.S)
+        if self.model.smdp_discount:
+            elapsed = gym.spaces.Box(0.0, float(self.warehouse.max_steps), (1,), np.float32)
+            obs_spaces = {a: gym.spaces.Dict({**sp.spaces, "elapsed": elapsed}) for a, sp in obs_spaces.items()}
+        self._last_seen = dict.fromkeys(self.possible_agents, 0)
         self.observation_spaces = obs_spaces
         self.action_spaces = act_spaces
         self._index = {w: i for i, w in enumerate(self.workers)}
@@ -286,12 +290,25 @@ class WarehouseMultiAgentEnv(MultiAgentEnv):
         self.fallbacks = 0
         self.sectors[:] = -1
         self.pending = np.flatnonzero(self.core.needs_decision())
-        return self._decision_obs()
+        self._last_seen = dict.fromkeys(self.possible_agents, 0)
+        return self._stamp(*self._decision_obs())
 
     def step(self, action_dict: dict[str, Any]):
         if self.phase == "manager":
-            return self._manager_step(action_dict)
-        return self._worker_step(action_dict)
+            obs, *rest = self._manager_step(action_dict)
+        else:
+            obs, *rest = self._worker_step(action_dict)
+        self._stamp(obs)
+        return (obs, *rest)
+
+    def _stamp(self, obs, *rest):
+        """With ``smdp_discount``: each observation's ``elapsed`` = warehouse steps since the agent's last one."""
+        if self.model.smdp_discount:
+            t = self.core.t
+            for agent, o in obs.items():
+                o["elapsed"] = np.array([t - self._last_seen[agent]], dtype=np.float32)
+                self._last_seen[agent] = t
+        return (obs, *rest) if rest else obs
 
     # ------------------------------------------------------------ protocol
     def _decision_obs(self):

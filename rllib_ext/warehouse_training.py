@@ -94,8 +94,11 @@ def build_warehouse_config(experiment: exp_mod.Experiment):
         .debugging(seed=training.seed)
     )
     # the warehouse's tuned configs take minibatches of train_batch_size agent steps
-    return apply_algorithm_section(config, algo, training,
-                                   minibatch_size=algo.minibatch_size or algo.train_batch_size)
+    config = apply_algorithm_section(config, algo, training,
+                                     minibatch_size=algo.minibatch_size or algo.train_batch_size)
+    if model.smdp_discount:
+        config.learners(learner_config_dict={**config.learner_config_dict, "smdp_discount": True})
+    return config
 
 
 class WarehouseMetrics(RLlibCallback):

@@ -103,3 +103,41 @@ def test_bad_warehouse_configs_exit_2_naming_the_key(tmp_path, extra, match):
     out = coopmarl("train", str(write_config(tmp_path, "hsnac")), *extra, timeout=120)
     assert out.returncode == 2, out.stderr[-2000:]
     assert match in out.stderr
+
+
+def test_smdp_discount_and_action_features_train_with_finite_losses(tmp_path):
+    raw = yaml.safe_load(TINY.read_text())
+    raw["model"] |= {"hierarchy": "hsnac", "smdp_discount": True, "action_features": True}
+    raw["algorithm"] |= {"name": "ppo", "num_epochs": 2, "minibatch_size": 100}
+    raw["training"] |= {"output_dir": str(tmp_path / "results"), "name": "smdp", "iterations": 1}
+    path = tmp_path / "smdp.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    out = coopmarl("train", str(path), "--json")
+    assert out.returncode == 0, out.stderr[-3000:]
+    summary = json.loads(out.stdout.strip().splitlines()[-1])
+    row = result_rows(summary)[-1]
+    for mid in ("manager", "agv", "picker"):
+        assert math.isfinite(row["learners"][mid]["total_loss"])
+
+
+def test_learner_pipeline_swaps_in_the_smdp_advantages():
+    from rllib_ext.experiment import load_experiment
+    from rllib_ext.smdp import SMDPAdvantageEstimation
+    from rllib_ext.training import build_algorithm_config
+
+    import rllib_ext.training  # noqa: F401  (registers the sections)
+
+    def pieces(smdp):
+        from rllib_ext.warehouse_env import WarehouseMultiAgentEnv
+        from rllib_ext.warehouse_training import model_section
+
+        exp = load_experiment(TINY, [f"model.smdp_discount={str(smdp).lower()}"])
+        env = WarehouseMultiAgentEnv(warehouse=exp.env.config, model=model_section(exp))
+        learner = build_algorithm_config(exp).build_learner(env=env)
+        learner.build()
+        return [type(p) for p in learner._learner_connector.connectors]
+
+    on, off = pieces(True), pieces(False)
+    assert SMDPAdvantageEstimation in on and on[-1] is SMDPAdvantageEstimation
+    assert SMDPAdvantageEstimation not in off
+    assert sum(p.__name__ == "GeneralAdvantageEstimation" for p in on) == 0

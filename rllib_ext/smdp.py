@@ -1,0 +1,138 @@
+"""Semi-Markov (macro-action) advantages: GAE with a discount of ``gamma ** k`` per decision.
+
+In the warehouse an agent's decision lasts ``k`` warehouse steps (a worker's
+walk to its target, a manager head's wait until its worker needs a new
+target), and RLlib sums the rewards of those ``k`` steps into the decision's
+reward. With one discount per *decision*, a decision that waits one step is
+discounted like one that walks for twenty, so a short discount biases agents
+towards many short decisions (waiting), and a long one makes returns span the
+whole episode. Here the discount is per warehouse step:
+
+    delta_t = R_t + gamma^{k_t} V(s_{t+1}) (1 - terminated_t) - V(s_t)
+    A_t     = delta_t + (gamma^{k_t} lambda) A_{t+1}        (within an episode chunk)
+
+``k_t`` (the macro-action's duration) is read from the ``elapsed`` entry of
+the *next* observation, which the env fills with the warehouse steps since the
+agent's previous observation (``model.smdp_discount``). Rewards inside a
+macro-action are summed undiscounted, as the env delivers them.
+
+:class:`SMDPAdvantageEstimation` replaces RLlib's ``GeneralAdvantageEstimation``
+learner-connector piece (same batch layout: episodes elongated by one step by
+``AddOneTsToEpisodesAndTruncate``, advantages standardised per module and
+batch); :func:`smdp_value_targets` is the recursion on plain arrays.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from ray.rllib.connectors.common.numpy_to_tensor import NumpyToTensor
+from ray.rllib.connectors.learner import GeneralAdvantageEstimation
+from ray.rllib.core.columns import Columns
+from ray.rllib.core.rl_module.apis.value_function_api import ValueFunctionAPI
+from ray.rllib.evaluation.postprocessing import Postprocessing
+from ray.rllib.utils.numpy import convert_to_numpy
+
+ELAPSED_KEY = "elapsed"
+
+
+def smdp_value_targets(values: np.ndarray, rewards: np.ndarray, terminateds: np.ndarray,
+                       truncateds: np.ndarray, discounts: np.ndarray, lambda_: float) -> np.ndarray:
+    """GAE value targets with a per-step discount ``discounts[t]`` (= gamma ** k_t).
+
+    Same conventions as RLlib's ``compute_value_targets`` (terminated: no
+    bootstrap; truncated: bootstrap but no propagation across the boundary);
+    with ``discounts`` all equal to ``gamma`` it returns exactly its result.
+    """
+    values = np.asarray(values, dtype=np.float64)
+    non_terminal = 1.0 - np.asarray(terminateds, dtype=np.float64)
+    propagate = non_terminal * (1.0 - np.asarray(truncateds, dtype=np.float64))
+    discounts = np.asarray(discounts, dtype=np.float64)
+    next_values = np.append(values[1:], 0.0)
+    delta = np.asarray(rewards, dtype=np.float64) + discounts * non_terminal * next_values - values
+    advantages = np.zeros_like(delta)
+    running = 0.0
+    for t in range(delta.shape[0] - 1, -1, -1):
+        running = delta[t] + discounts[t] * lambda_ * propagate[t] * running
+        advantages[t] = running
+    return (advantages + values).astype(np.float32)
+
+
+def step_discounts(elapsed: np.ndarray, gamma: float) -> np.ndarray:
+    """``gamma ** elapsed[t + 1]`` for every row (the last row, a bootstrap slot, gets ``gamma``).
+
+    ``elapsed[t]`` is the duration stored in row ``t``'s observation, i.e. the
+    length of the macro-action that *ended* there; the row after a decision
+    therefore holds that decision's ``k``. Rows that start an episode hold 0,
+    which only ever pairs with a previous episode's bootstrap slot, whose
+    result is masked out of the loss.
+    """
+    k = np.asarray(elapsed, dtype=np.float64).reshape(-1)
+    nxt = np.append(k[1:], 1.0)
+    return np.power(gamma, np.maximum(nxt, 1.0))
+
+
+class SMDPAdvantageEstimation(GeneralAdvantageEstimation):
+    """``GeneralAdvantageEstimation`` with the discount ``gamma ** k`` per decision (see module doc).
+
+    Modules whose observations carry no ``elapsed`` entry get RLlib's
+    constant-gamma GAE unchanged.
+    """
+
+    def __call__(self, *, rl_module, episodes, batch: dict[str, Any], **kwargs):
+        device = None
+        vf_preds = rl_module.foreach_module(
+            func=lambda mid, module: (
+                module.compute_values(batch[mid])
+                if mid in batch and isinstance(module, ValueFunctionAPI) else None
+            ),
+            return_dict=True,
+        )
+        for module_id, preds in vf_preds.items():
+            if preds is None:
+                continue
+            module = rl_module[module_id]
+            if module.is_stateful():
+                raise ValueError(f"module {module_id!r}: SMDP advantages do not support stateful modules")
+            device = preds.device
+            values = convert_to_numpy(preds)
+            mb = batch[module_id]
+            obs = mb[Columns.OBS]
+            if isinstance(obs, dict) and ELAPSED_KEY in obs:
+                discounts = step_discounts(convert_to_numpy(obs[ELAPSED_KEY]), self.gamma)
+            else:
+                discounts = np.full(values.shape[0], self.gamma)
+            targets = smdp_value_targets(values, convert_to_numpy(mb[Columns.REWARDS]),
+                                         convert_to_numpy(mb[Columns.TERMINATEDS]),
+                                         convert_to_numpy(mb[Columns.TRUNCATEDS]), discounts, self.lambda_)
+            adv = targets - values
+            adv = (adv - adv.mean()) / max(1e-4, adv.std())
+            mb[Postprocessing.ADVANTAGES] = adv.astype(np.float32)
+            mb[Postprocessing.VALUE_TARGETS] = targets
+        if self._numpy_to_tensor_connector is None:
+            self._numpy_to_tensor_connector = NumpyToTensor(as_learner_connector=True, device=device)
+        tensors = self._numpy_to_tensor_connector(
+            rl_module=rl_module,
+            batch={mid: {Postprocessing.ADVANTAGES: mb[Postprocessing.ADVANTAGES],
+                         Postprocessing.VALUE_TARGETS: mb[Postprocessing.VALUE_TARGETS]}
+                   for mid, mb in batch.items() if vf_preds.get(mid) is not None},
+            episodes=episodes,
+        )
+        for mid, mb in tensors.items():
+            batch[mid].update(mb)
+        return batch
+
+
+class SMDPLearnerMixin:
+    """Swaps the learner pipeline's GAE piece for :class:`SMDPAdvantageEstimation` when
+    ``learner_config_dict["smdp_discount"]`` is set."""
+
+    def build(self) -> None:
+        super().build()
+        if not self.config.learner_config_dict.get("smdp_discount"):
+            return
+        if self._learner_connector is None or not self.config.add_default_connectors_to_learner_pipeline:
+            raise ValueError("smdp_discount: needs RLlib's default learner connectors (the GAE piece to replace)")
+        self._learner_connector.remove("GeneralAdvantageEstimation")
+        self._learner_connector.append(SMDPAdvantageEstimation(gamma=self.config.gamma, lambda_=self.config.lambda_))
