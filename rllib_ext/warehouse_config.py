@@ -48,6 +48,11 @@ class WarehouseModelSection:
     :mod:`rllib_ext.smdp`; ``algorithm.gamma`` is then per 5 s step). Off: one ``gamma`` per
     decision, whatever its length. Adds an ``elapsed`` entry (warehouse steps since the agent's
     previous observation) to every observation."""
+    reward_offset: float = 0.0
+    """Added to every worker's reward in every warehouse step (ours; 0 = thesis eq. 4.3-4.4).
+    ``0.05`` cancels the step penalty, leaving only the pick and delivery rewards: with a
+    per-step discount the agents still gain by picking sooner, while a critic that starts
+    at 0 no longer makes long walks look worse than waiting (docs/results/warehouse.md)."""
     action_scorer_hidden: int = 32
     """Width of the hidden layer of that per-target scorer."""
     distance_bias_init: float = 0.0
@@ -60,6 +65,7 @@ class WarehouseModelSection:
             value = getattr(self, name)
             require(len(value) >= 1 and all(w >= 1 for w in value), name, value,
                     "must be a non-empty list of widths >= 1")
+        require(abs(self.reward_offset) < 1e3, "reward_offset", self.reward_offset, "must be a finite number")
         require(self.action_scorer_hidden >= 1, "action_scorer_hidden", self.action_scorer_hidden, "must be >= 1")
         for name in ("distance_bias_init", "wait_bias_init"):
             value = getattr(self, name)

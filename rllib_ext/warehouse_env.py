@@ -331,12 +331,12 @@ class WarehouseMultiAgentEnv(MultiAgentEnv):
         targets = np.full(core.W, -1, dtype=np.int64)
         for i in self.pending:
             targets[i] = int(action_dict[self.workers[i]])
-        rewards = core.step(targets).astype(np.float64)
+        rewards = core.step(targets).astype(np.float64) + self.model.reward_offset
         self.warehouse_steps += 1
         self.total_warehouse_steps += 1
         # Skip warehouse steps in which nobody has to decide (macro-actions in flight).
         while not core.done and not core.needs_decision().any():
-            rewards += core.step(np.full(core.W, -1, dtype=np.int64))
+            rewards += core.step(np.full(core.W, -1, dtype=np.int64)) + self.model.reward_offset
             self.warehouse_steps += 1
             self.total_warehouse_steps += 1
         out_rewards = {w: float(rewards[i]) for i, w in enumerate(self.workers)}

@@ -347,3 +347,25 @@ def test_manager_sector_features_summarise_the_workers_legal_targets():
     batch = to_batch(list(obs.values()))
     logits = manager.forward_inference({Columns.OBS: batch})[Columns.ACTION_DIST_INPUTS]
     assert torch.all(torch.softmax(logits, -1)[batch["action_mask"] == 0] == 0.0)
+
+
+def test_reward_offset_adds_per_warehouse_step_to_workers_and_the_summed_manager():
+    plain, shifted = make_env("hsnac"), make_env("hsnac", reward_offset=0.05)
+    rng = np.random.default_rng(0)
+    o1, _ = plain.reset(seed=5)
+    o2, _ = shifted.reset(seed=5)
+    checked = 0
+    for _ in range(60):
+        acts = {a: int(rng.choice(np.flatnonzero(o["action_mask"]))) for a, o in o1.items()}
+        before = plain.warehouse_steps
+        o1, r1, t1, _, _ = plain.step(acts)
+        o2, r2, _, _, _ = shifted.step(acts)
+        k = plain.warehouse_steps - before
+        assert set(r1) == set(r2)
+        for a in r1:
+            extra = 0.05 * k * (plain.core.W if a.startswith("mgr_") else 1)
+            assert r2[a] == pytest.approx(r1[a] + extra)
+            checked += k > 0
+        if t1["__all__"]:
+            break
+    assert checked > 0
