@@ -20,25 +20,34 @@ env:
     mean_order_lines: 3.0
     max_order_lines: 6
     time_limit_s: 3600.0
+# Learning settings (measured in docs/results/warehouse.md, section "HSNAC and SNAC that learn"):
+# per-target action features + per-sector manager features, semi-MDP discount (gamma per 5 s step),
+# PPO, each manager head rewarded with its own worker's reward. The thesis-literal setup is
+#   --set model.action_features=false --set model.smdp_discount=false --set model.manager_reward=sum
+#   --set algorithm.name=a2c --set algorithm.num_epochs=1
 model:
   hierarchy: hsnac
   manager_hidden: [128, 128, 128]
   worker_hidden: [64, 64]
   critic_hidden: [64, 64]
   mask_manager: true
-  manager_reward: sum
+  manager_reward: worker
   distance_bias: true
+  action_features: true
+  smdp_discount: true
 algorithm:
-  name: a2c
-  gamma: 0.999  # per decision (macro-action), not per 5 s step: see docs/results/warehouse.md
+  name: ppo
+  gamma: 0.99  # per warehouse step (smdp_discount)
   gae_lambda: 0.95
-  actor_lr: 3.0e-4
+  actor_lr: 3.0e-3
   critic_lr: 1.0e-3
   entropy_coeff: 0.01
   grad_clip: 1.0
-  train_batch_size: 500
+  train_batch_size: 1000
+  minibatch_size: 128
+  num_epochs: 6
 training:
-  iterations: 240
+  iterations: 60
   seed: 0
   num_env_runners: 0
   checkpoint_every: 10

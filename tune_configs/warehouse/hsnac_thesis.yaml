@@ -26,23 +26,32 @@ env:
     pick_seconds: 15.0
     delivery_seconds: 5.0
     time_limit_s: 7200.0
+# Learning settings (measured in docs/results/warehouse.md, section "HSNAC and SNAC that learn"):
+# per-target action features + per-sector manager features, semi-MDP discount (gamma per 5 s step),
+# PPO, each manager head rewarded with its own worker's reward. The thesis-literal setup is
+#   --set model.action_features=false --set model.smdp_discount=false --set model.manager_reward=sum
+#   --set algorithm.name=a2c --set algorithm.num_epochs=1
 model:
   hierarchy: hsnac
   manager_hidden: [128, 128, 128]
   worker_hidden: [64, 64]
   critic_hidden: [64, 64]
   mask_manager: true
-  manager_reward: sum
+  manager_reward: worker
   distance_bias: true
+  action_features: true
+  smdp_discount: true
 algorithm:
-  name: a2c
-  gamma: 0.99
+  name: ppo
+  gamma: 0.99  # per warehouse step (smdp_discount)
   gae_lambda: 0.95
-  actor_lr: 3.0e-4
+  actor_lr: 3.0e-3
   critic_lr: 1.0e-3
   entropy_coeff: 0.01
   grad_clip: 1.0
-  train_batch_size: 4000
+  train_batch_size: 2000
+  minibatch_size: 256
+  num_epochs: 6
 training:
   iterations: 500
   seed: 0
