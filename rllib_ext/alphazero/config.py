@@ -59,6 +59,13 @@ class AlphaZeroSection:
     the checkpoint's Ranked-Reward buffer (what self-play used); ``reward``, 2 r - 1 on the same
     [-1, 1] scale, which, unlike a saturated buffer (r_alpha = r_max = 1), tells a failed packing
     (r = 0) from a near-optimal one."""
+    rollout_mix: float = 0.0
+    """The same playout mix (see ``eval_rollout_mix``) in self-play (ours; 0 = AlphaZero / the thesis)."""
+    eval_rollout_mix: float = 0.0
+    """Weight ``m`` of a random playout in each new leaf's value during ``coopmarl evaluate``:
+    ``(1 - m) v_net + m v_playout`` (AlphaGo's mixed leaf evaluation; ours, 0 = AlphaZero / the
+    thesis). A playout sees the true reward of the packing it ends in, so it tells a state that
+    is about to fail from one that is merely sub-optimal; it costs one playout per leaf."""
     channels: tuple[int, ...] = (16, 32, 32)
     """Channels of the IMPALA-style ResNet stages (authors' code: 16/32/32)."""
     blocks_per_stage: int = 2
@@ -84,6 +91,8 @@ class AlphaZeroSection:
         require(self.lr > 0, "lr", self.lr, "must be > 0")
         require(self.batch_size >= 1, "batch_size", self.batch_size, "must be >= 1")
         require(self.num_epochs >= 1, "num_epochs", self.num_epochs, "must be >= 1")
+        require(0.0 <= self.rollout_mix <= 1.0, "rollout_mix", self.rollout_mix, "must be in [0, 1]")
+        require(0.0 <= self.eval_rollout_mix <= 1.0, "eval_rollout_mix", self.eval_rollout_mix, "must be in [0, 1]")
         require(len(self.channels) >= 1 and all(c >= 1 for c in self.channels), "channels", self.channels,
                 "must be a non-empty list of channel counts >= 1")
         require(self.blocks_per_stage >= 0, "blocks_per_stage", self.blocks_per_stage, "must be >= 0")

@@ -96,7 +96,8 @@ class SelfPlayEnvRunner(SingleAgentEnvRunner):
 
         self.module.eval()
         play(cores, search_config(section), section.num_simulations, self.evaluate_batch,
-             ranked.expected, greedy, self._rng, on_move=on_move, on_end=on_end, root_noise=section.root_noise)
+             ranked.expected, greedy, self._rng, on_move=on_move, on_end=on_end, root_noise=section.root_noise,
+             rollout_mix=section.rollout_mix)
         steps = sum(len(m) for m in moves)
         self._increase_sampled_metrics(steps, num_episodes)
         self.num_env_steps_sampled_lifetime += steps

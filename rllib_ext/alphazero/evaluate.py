@@ -63,7 +63,7 @@ def search_episodes(module, section: AlphaZeroSection, config: BinPackConfig, se
             progress(done[0], len(cores))
 
     play(cores, search_config(section), num_simulations, module.predict, terminal_value(section, ranked), greedy,
-         np.random.default_rng(seed), on_end=on_end)
+         np.random.default_rng(seed), on_end=on_end, rollout_mix=section.eval_rollout_mix)
     return [core.metrics() for core in cores]
 
 
@@ -110,6 +110,7 @@ def evaluate_binpack(checkpoint, experiment, episodes: int, seed: int, explore: 
     return {
         "policy": f"alphazero-{sims}sims-" + ("sampled" if explore else "greedy"),
         "terminal_value": section.eval_terminal_value,
+        "rollout_mix": section.eval_rollout_mix,
         "episodes": episodes,
         "seed": seed,
         "checkpoint": str(checkpoint),

@@ -64,13 +64,17 @@ class NetworkTree(Tree):
 
     def __init__(self, core: BinPackCore, config: MCTSConfig, terminal_value: Callable[[float], float],
                  rng: random.Random | None = None, root_noise: tuple[float, float] | None = None,
-                 noise_rng: np.random.Generator | None = None):
+                 noise_rng: np.random.Generator | None = None, rollout_mix: float = 0.0):
         if config.rule != "puct":
             raise ValueError(f"rule: {config.rule!r}; the network-guided search needs 'puct'")
         if root_noise is not None and not (root_noise[0] > 0 and 0 < root_noise[1] <= 1):
             raise ValueError(f"root_noise: {root_noise!r}; needs (alpha > 0, 0 < fraction <= 1)")
         super().__init__(core, _no_evaluator, config, rng)
+        if not 0.0 <= rollout_mix <= 1.0:
+            raise ValueError(f"rollout_mix: {rollout_mix!r}; needs 0 <= rollout_mix <= 1")
         self.terminal_value = terminal_value
+        self.rollout_mix = rollout_mix
+        self._rollout_value = 0.0
         self.root_noise = root_noise
         self._noise_rng = noise_rng if noise_rng is not None else np.random.default_rng(0)
         self._noised: Optional[Node] = None  # the root whose priors carry this move's noise
@@ -118,7 +122,25 @@ class NetworkTree(Tree):
         if key not in self.cache:
             self.cache[key] = (priors, float(value))
         self._set_priors(node, priors)
-        self._backup(path, float(value))
+        self._backup(path, self._mixed(float(value)))
+
+    def _mixed(self, value: float) -> float:
+        """The network's leaf value mixed with the pending leaf's random playout (``rollout_mix``)."""
+        if self.rollout_mix <= 0.0:
+            return value
+        return (1.0 - self.rollout_mix) * value + self.rollout_mix * self._rollout_value
+
+    def _playout(self) -> None:
+        """One uniformly random playout from the core's state, valued by ``terminal_value``; restores the state."""
+        core = self.core
+        start = core.get_state()
+        rand = self.rng.random
+        legal = core.legal_actions()
+        while legal:
+            core.apply(legal[int(rand() * len(legal))])
+            legal = core.legal_actions()
+        self._rollout_value = self.terminal_value(core.final_reward())
+        core.set_state(start)
 
     def _open(self, path: list[tuple[Node, int]], node: Node) -> bool:
         core = self.core
@@ -133,10 +155,12 @@ class NetworkTree(Tree):
         node.visits = np.zeros(len(actions))
         node.value_sum = np.zeros(len(actions))
         node.untried = []
+        if self.rollout_mix > 0.0:
+            self._playout()
         cached = self.cache.get(node.state[:2])
         if cached is not None:
             self._set_priors(node, cached[0])
-            self._backup(path, cached[1])
+            self._backup(path, self._mixed(cached[1]))
             return False
         self._pending = (path, node)
         self.pending_observation = core.observation()
@@ -218,7 +242,8 @@ def choose(tree: NetworkTree, greedy: bool, rng: np.random.Generator) -> int:
 def play(cores: Sequence[BinPackCore], config: MCTSConfig, num_simulations: int, evaluate: BatchEvaluator,
          terminal_value: Callable[[float], float], greedy: bool, rng: np.random.Generator,
          on_move: Callable[[int, np.ndarray, np.ndarray, np.ndarray], None] | None = None,
-         on_end: Callable[[int], None] | None = None, root_noise: tuple[float, float] | None = None) -> None:
+         on_end: Callable[[int], None] | None = None, root_noise: tuple[float, float] | None = None,
+         rollout_mix: float = 0.0) -> None:
     """Play every core's loaded episode to the end with network-guided search, in lockstep.
 
     ``on_move(game, observation, mask, visit_distribution)`` is called before each
@@ -226,10 +251,13 @@ def play(cores: Sequence[BinPackCore], config: MCTSConfig, num_simulations: int,
     (the core is then at the final state). ``greedy``: most-visited moves, or
     moves sampled in proportion to the visit counts. ``root_noise``:
     ``(alpha, fraction)`` of the Dirichlet noise mixed into each move's root
-    priors (self-play exploration), or None.
+    priors (self-play exploration), or None. ``rollout_mix``: weight ``m`` of
+    one random playout's terminal value in each new leaf's value,
+    ``(1 - m) v_net + m v_playout`` (AlphaGo's mixed leaf evaluation; 0: the
+    network alone, as AlphaZero).
     """
     trees = [NetworkTree(core, config, terminal_value, random.Random(int(rng.integers(1 << 31))),
-                         root_noise=root_noise,
+                         root_noise=root_noise, rollout_mix=rollout_mix,
                          noise_rng=None if root_noise is None else np.random.default_rng(int(rng.integers(1 << 31))))
              for core in cores]
     active = list(range(len(trees)))

@@ -235,3 +235,32 @@ def test_root_noise_arguments_are_checked():
     assert AlphaZeroSection(root_noise_alpha=0.3).root_noise == (0.3, 0.25)
     with pytest.raises(ConfigError, match="root_noise_fraction"):
         AlphaZeroSection(root_noise_alpha=0.3, root_noise_fraction=1.5)
+
+
+def test_rollout_mix_blends_network_and_playout_values():
+    from rllib_ext.alphazero.search import search
+
+    core = BinPackCore(BinPackConfig())
+    core.reset(7)
+    tree = NetworkTree(core, MCTSConfig(rule="puct", exploration=1.0), lambda r: 2 * r - 1, random.Random(0),
+                       rollout_mix=0.25)
+    tree._playout = lambda: setattr(tree, "_rollout_value", 0.5)  # a known playout value
+    search([tree], 12, uniform_evaluator([]))  # network value 0 everywhere
+    # 12 simulations on a 10-item instance never reach a terminal state: every leaf is worth 0.75*0 + 0.25*0.5
+    np.testing.assert_allclose(tree.root.value_sum, 0.125 * tree.root.visits)
+    with pytest.raises(ValueError, match="rollout_mix"):
+        NetworkTree(core, MCTSConfig(rule="puct"), lambda r: r, rollout_mix=1.5)
+
+
+def test_playout_restores_the_state_and_values_a_real_packing():
+    core = BinPackCore(TINY)
+    core.reset(2)
+    tree = NetworkTree(core, MCTSConfig(rule="puct"), lambda r: 2 * r - 1, random.Random(3), rollout_mix=1.0)
+    before = core.get_state()
+    values = set()
+    for _ in range(30):
+        tree._playout()
+        assert core.get_state() == before
+        values.add(tree._rollout_value)
+    # every value is 2 r - 1 of a finished packing: r = H*/H or 0 (failed)
+    assert all(-1.0 <= v <= 1.0 for v in values) and len(values) > 1
