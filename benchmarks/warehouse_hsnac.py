@@ -1,6 +1,6 @@
 """HSNAC vs SNAC vs FM/PDM on the warehouse (thesis 4.6), and sampling throughput through RLlib.
 
-Three modes:
+Four modes:
 
 ``report RUN_DIR [RUN_DIR ...]``
     Reads each ``coopmarl train`` trial's ``result.json`` (HSNAC and SNAC runs),
@@ -9,6 +9,11 @@ Three modes:
     run on the evaluation seeds) and evaluates each run's latest checkpoint
     beside FM and PDM on the same seeds (greedy and sampled actions), printing a
     Markdown table of the Table 4.1 columns.
+
+``probe [--config CONFIG.yaml]``
+    A fixed, hand-set linear score over the per-target features of
+    ``model.action_features`` (no network, no learning) beside FM and PDM: how
+    much of the heuristics' quality the features alone carry.
 
 ``throughput --config CONFIG.yaml``
     At that preset: the simulator's raw speed (``WarehouseCore.step`` driven by
@@ -183,6 +188,47 @@ def cmd_throughput(args) -> None:
     print(json.dumps(results, indent=2))
 
 
+#: Hand-set weights of the feature probe (columns of ``WarehouseFeatures.action_features``).
+PROBE_AGV = (-3.0, 20.0, -20.0, 0.0, 5.0, 0.0, -2.0, -2.0)
+PROBE_PICKER = (-3.0, 0.0, 20.0, 5.0, 3.0, -6.0, -8.0, 2.0)
+
+
+def cmd_probe(args) -> None:
+    """A fixed linear score over the per-target features (no learning, no network), beside FM and PDM."""
+    import dataclasses
+
+    import rllib_ext.training  # noqa: F401
+    from envs.common.stats import episode_seeds, summarise
+    from envs.warehouse import run_baseline
+    from rllib_ext.experiment import load_experiment
+    from rllib_ext.warehouse_env import WarehouseMultiAgentEnv
+    from rllib_ext.warehouse_training import model_section
+
+    experiment = load_experiment(args.config, [])
+    model = dataclasses.replace(model_section(experiment), hierarchy="snac", action_features=True)
+    env = WarehouseMultiAgentEnv(warehouse=experiment.env.config, model=model)
+    weights = {"agv": np.asarray(PROBE_AGV), "picker": np.asarray(PROBE_PICKER)}
+    seeds = episode_seeds(args.seed, args.episodes)
+    episodes = []
+    for s in seeds:
+        obs, _ = env.reset(options={"episode_seed": s})
+        while True:
+            acts = {}
+            for agent, o in obs.items():
+                score = o["action_features"] @ weights["agv" if agent.startswith("agv") else "picker"]
+                acts[agent] = int(np.argmax(np.where(o["action_mask"] > 0, score, -np.inf)))
+            obs, _, term, trunc, _ = env.step(acts)
+            if term["__all__"] or trunc["__all__"]:
+                break
+        episodes.append(env.core.metrics())
+    rows = {"feature probe": summarise(episodes)}
+    rows.update({h.upper(): summarise(run_baseline(experiment.env.config, h, seeds)) for h in ("pdm", "fm")})
+    print(f"| {args.config}, {args.episodes} episodes | picker pick rate | AGV pick rate | completed |")
+    print("|---|---|---|---|")
+    for name, m in rows.items():
+        print(f"| {name} | {ci95(m['picker_pick_rate'])} | {ci95(m['agv_pick_rate'])} | {m['completed']['mean']:.2f} |")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="mode", required=True)
@@ -194,6 +240,11 @@ def main() -> None:
     p.add_argument("--tag", default="small")
     p.add_argument("--out", default="docs/results/warehouse")
     p.set_defaults(func=cmd_report)
+    p = sub.add_parser("probe", help="hand-set linear policy over the per-target features")
+    p.add_argument("--config", default="tune_configs/warehouse/snac_small.yaml")
+    p.add_argument("--episodes", type=int, default=20)
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=cmd_probe)
     p = sub.add_parser("throughput")
     p.add_argument("--config", default="tune_configs/warehouse/hsnac_thesis.yaml")
     p.add_argument("--seconds", type=float, default=20.0)
