@@ -64,6 +64,12 @@ def train(args) -> Path:
     if args.resume:
         algo.restore(str(Path(args.resume).resolve()))
         log(f"resumed from {args.resume} at iteration {algo.iteration}")
+        if args.reset_buffer:  # e.g. fine-tuning on another instance distribution
+            from rllib_ext.alphazero.ranked_reward import RankedReward
+
+            section = experiment.sections["algorithm"]
+            algo.ranked_reward = RankedReward(section.buffer_size, section.alpha, section.buffer_eviction)
+            log("Ranked-Reward buffer emptied")
     start = time.perf_counter()
     history = []
     while algo.iteration < iterations and time.perf_counter() - start < 60 * args.minutes:
@@ -174,6 +180,8 @@ def main() -> int:
     parser.add_argument("--checkpoint-every", type=int, default=5)
     parser.add_argument("--output-dir", default=str(REPO / "results" / "binpack_alphazero"))
     parser.add_argument("--resume", default=None, metavar="CHECKPOINT", help="continue training from a checkpoint")
+    parser.add_argument("--reset-buffer", action="store_true",
+                        help="with --resume: start from an empty Ranked-Reward buffer (new instance distribution)")
     parser.add_argument("--evaluate-only", default=None, metavar="CHECKPOINT")
     parser.add_argument("--eval-set", action="append", default=[], metavar="KEY=VALUE",
                         help="override an algorithm-section field for the evaluation, e.g. eval_terminal_value=reward")

@@ -41,6 +41,7 @@ model:
   distance_bias: true
   action_features: true
   smdp_discount: true
+  action_scorer_hidden: 8  # the scorer runs over all 1372 targets: keep it small (learner cost)
 algorithm:
   name: ppo
   gamma: 0.99  # per warehouse step (smdp_discount)
@@ -50,8 +51,8 @@ algorithm:
   entropy_coeff: 0.01
   grad_clip: 1.0
   train_batch_size: 2000
-  minibatch_size: 256
-  num_epochs: 6
+  minibatch_size: 500
+  num_epochs: 3
 training:
   iterations: 500
   seed: 0
