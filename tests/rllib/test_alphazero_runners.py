@@ -15,15 +15,16 @@ def ray_session():
     ray.shutdown()
 
 
-def build(num_env_runners):
+def build(num_env_runners, overrides=(), with_experiment=False):
     from pathlib import Path
 
     from rllib_ext import training as tr
     from rllib_ext.experiment import load_experiment
 
     path = Path(__file__).resolve().parents[2] / "tune_configs" / "binpack" / "alphazero_tiny.yaml"
-    experiment = load_experiment(path, [f"training.num_env_runners={num_env_runners}"])
-    return tr.build_algorithm_config(experiment).build_algo()
+    experiment = load_experiment(path, [f"training.num_env_runners={num_env_runners}", *overrides])
+    algo = tr.build_algorithm_config(experiment).build_algo()
+    return (algo, experiment) if with_experiment else algo
 
 
 def runner_weights(algo, local):
@@ -62,3 +63,37 @@ def test_weights_reach_the_runner_and_samples_are_valid(ray_session, num_env_run
         assert all(0.0 <= r <= 1.0 for r in samples["episode_rewards"])
     finally:
         algo.stop()
+
+
+# An 8 x 8 bin with 6 items: hard enough that the untrained network packs badly
+# (P(opt) 0.13-0.20 over seeds 0-3), small enough for ~15 s of self-play.
+SMALL_BIN = ["env.config.bin_height=8", "env.config.bin_width=8", "env.config.num_items=6",
+             "env.config.optimum_high=8", "algorithm.num_simulations=32", "algorithm.episodes_per_iteration=16",
+             "algorithm.sample_window=4", "algorithm.num_epochs=4"]
+
+
+def test_training_improves_the_network_alone_over_the_untrained_one(ray_session):
+    """Thesis 3.1.2's claim in miniature: the policy head, playing with no search, packs
+    better after self-play training than at initialisation, on instances it never trained on."""
+    from envs.common.stats import episode_seeds
+    from rllib_ext.alphazero.evaluate import policy_head_episodes
+
+    algo, experiment = build(0, SMALL_BIN, with_experiment=True)
+    seeds = episode_seeds(123, 100)  # self-play draws from the training seed's stream, not these
+
+    def head():
+        rows = policy_head_episodes(algo.env_runner_group.local_env_runner.module, experiment.env.config, seeds)
+        return (float(np.mean([r["mean_reward"] for r in rows])),
+                float(np.mean([r["optimality_ratio"] for r in rows])))
+
+    try:
+        reward0, optimal0 = head()
+        for _ in range(20):
+            result = algo.train()
+        reward1, optimal1 = head()
+    finally:
+        algo.stop()
+    # measured over training seeds 0-3: reward +0.08..+0.14, P(opt) +0.27..+0.34
+    assert np.isfinite(result["learners"]["default_policy"]["total_loss"])
+    assert reward1 >= reward0 + 0.04, (reward0, reward1)
+    assert optimal1 >= optimal0 + 0.15, (optimal0, optimal1)
