@@ -93,6 +93,9 @@ def cmd_report(args) -> None:
     for trial, curve, ckpt in runs:
         exp = load_experiment(ckpt)
         name = exp.sections["model"].hierarchy.upper()
+        # keep the curve's numbers beside the figure (run directories are not kept in the repo)
+        (out / f"curve_{name.lower()}_{args.tag}.json").write_text(json.dumps(
+            {"run": str(trial), **{key: np.asarray(v).tolist() for key, v in curve.items()}}) + "\n")
         k = max(1, args.smooth)
         smooth = np.convolve(curve["picker_pick_rate"], np.ones(k) / k, mode="valid")
         for ax, x in zip(axes, (curve["warehouse_steps"], curve["time_s"] / 60.0)):
@@ -123,7 +126,7 @@ def cmd_report(args) -> None:
         rate = metrics["picker_pick_rate"]["mean"]
         print(f"{name}: picker pick rate {rate / pdm - 1:+.1%} vs PDM, {rate / fm - 1:+.1%} vs FM; "
               f"mean off-diagonal picker similarity {sim}")
-    print(f"curves: {out / f'curves_{args.tag}.png'}")
+    print(f"curves: {out / f'curves_{args.tag}.png'} (numbers: {out}/curve_*_{args.tag}.json)")
 
 
 def cmd_throughput(args) -> None:
