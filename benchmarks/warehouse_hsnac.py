@@ -78,9 +78,15 @@ def cmd_report(args) -> None:
     out.mkdir(parents=True, exist_ok=True)
     runs = []
     for run in args.runs:
-        trial = trial_dir(Path(run))
-        ckpts = sorted(trial.glob("checkpoint_*"), key=lambda p: p.name)
-        runs.append((trial, read_curve(trial), ckpts[-1] if ckpts else None))
+        if Path(run).name.startswith("checkpoint_"):  # a trial's checkpoint: evaluate that one
+            trial, chosen = trial_dir(Path(run).parent), Path(run)
+        else:  # a run: evaluate its latest checkpoint
+            trial = trial_dir(Path(run))
+            ckpts = sorted(trial.glob("checkpoint_*"), key=lambda p: p.name)
+            if not ckpts:
+                raise SystemExit(f"{run}: no checkpoint_* in {trial}")
+            chosen = ckpts[-1]
+        runs.append((trial, read_curve(trial), chosen))
     experiment = load_experiment(runs[0][2])
     config = experiment.env.config
     seeds = episode_seeds(args.seed, args.episodes)
@@ -94,7 +100,7 @@ def cmd_report(args) -> None:
         exp = load_experiment(ckpt)
         name = exp.sections["model"].hierarchy.upper()
         # keep the curve's numbers beside the figure (run directories are not kept in the repo)
-        (out / f"curve_{name.lower()}_{args.tag}.json").write_text(json.dumps(
+        (out / f"curve_{trial.parent.name}_{args.tag}.json").write_text(json.dumps(
             {"run": str(trial), **{key: np.asarray(v).tolist() for key, v in curve.items()}}) + "\n")
         k = max(1, args.smooth)
         smooth = np.convolve(curve["picker_pick_rate"], np.ones(k) / k, mode="valid")
@@ -104,7 +110,7 @@ def cmd_report(args) -> None:
         for explore in (False, True):
             res = evaluate_warehouse(ckpt, exp, args.episodes, args.seed, explore=explore,
                                      plot=str(out / f"similarity_{name.lower()}_{args.tag}.png"))
-            rows.append((f"{name} ({'sampled' if explore else 'greedy'}, iter {curve['iteration'][-1]})",
+            rows.append((f"{name} ({'sampled' if explore else 'greedy'}, {ckpt.name} of {curve['iteration'][-1]} iterations)",
                          res["metrics"], res["picker_similarity"]))
     for ax, xlabel in zip(axes, ("warehouse steps sampled", "training wall time (min)")):
         for h, style in (("pdm", "--"), ("fm", ":")):
@@ -236,7 +242,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="mode", required=True)
     p = sub.add_parser("report")
-    p.add_argument("runs", nargs="+", help="coopmarl train experiment (or trial) directories")
+    p.add_argument("runs", nargs="+", help="coopmarl train experiment (or trial) directories (their latest "
+                   "checkpoint is evaluated), or a trial's checkpoint_* directory")
     p.add_argument("--episodes", type=int, default=20)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--smooth", type=int, default=5)
