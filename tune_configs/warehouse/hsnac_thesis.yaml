@@ -46,15 +46,15 @@ algorithm:
   name: ppo
   gamma: 0.99  # per warehouse step (smdp_discount)
   gae_lambda: 0.95
-  actor_lr: 3.0e-3
+  actor_lr: 2.0e-3  # 3e-3 (the small presets') collapsed to deterministic, deadlocking workers here
   critic_lr: 1.0e-3
-  entropy_coeff: 0.01
+  entropy_coeff: 0.03
   grad_clip: 1.0
   train_batch_size: 2000
   minibatch_size: 500
   num_epochs: 3
 training:
-  iterations: 500
+  iterations: 200  # the measured run stopped at 101 (62 min)
   seed: 0
   num_env_runners: 0
   checkpoint_every: 10

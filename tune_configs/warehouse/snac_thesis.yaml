@@ -46,9 +46,9 @@ algorithm:
   name: ppo
   gamma: 0.99  # per warehouse step (smdp_discount)
   gae_lambda: 0.95
-  actor_lr: 3.0e-3
+  actor_lr: 2.0e-3  # as hsnac_thesis.yaml (3e-3 collapsed HSNAC here); SNAC was not run at this preset
   critic_lr: 1.0e-3
-  entropy_coeff: 0.01
+  entropy_coeff: 0.03
   grad_clip: 1.0
   train_batch_size: 2000
   minibatch_size: 500
