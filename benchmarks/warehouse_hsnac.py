@@ -106,7 +106,8 @@ def cmd_report(args) -> None:
         smooth = np.convolve(curve["picker_pick_rate"], np.ones(k) / k, mode="valid")
         for ax, x in zip(axes, (curve["warehouse_steps"], curve["time_s"] / 60.0)):
             ax.plot(x, curve["picker_pick_rate"], alpha=0.25)
-            ax.plot(x[k - 1:], smooth, label=f"{name} ({k}-iter mean)", color=ax.lines[-1].get_color())
+            ax.plot(x[k - 1:], smooth, label=f"{name} {trial.parent.name} ({k}-iter mean)",
+                    color=ax.lines[-1].get_color())
         for explore in (False, True):
             res = evaluate_warehouse(ckpt, exp, args.episodes, args.seed, explore=explore,
                                      plot=str(out / f"similarity_{name.lower()}_{args.tag}.png"))
