@@ -47,7 +47,7 @@ algorithm:
   minibatch_size: 128
   num_epochs: 6
 training:
-  iterations: 60
+  iterations: 150  # ~11 min on 2 cores; HSNAC above PDM on seeds 0 and 1 (docs/results/warehouse.md)
   seed: 0
   num_env_runners: 0
   checkpoint_every: 10
