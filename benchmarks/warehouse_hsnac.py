@@ -99,14 +99,15 @@ def cmd_report(args) -> None:
     for trial, curve, ckpt in runs:
         exp = load_experiment(ckpt)
         name = exp.sections["model"].hierarchy.upper()
+        run_name = trial.parent.name  # the experiment directory (coopmarl's training.name)
         # keep the curve's numbers beside the figure (run directories are not kept in the repo)
-        (out / f"curve_{trial.parent.name}_{args.tag}.json").write_text(json.dumps(
+        (out / f"curve_{run_name}_{args.tag}.json").write_text(json.dumps(
             {"run": str(trial), **{key: np.asarray(v).tolist() for key, v in curve.items()}}) + "\n")
         k = max(1, args.smooth)
         smooth = np.convolve(curve["picker_pick_rate"], np.ones(k) / k, mode="valid")
         for ax, x in zip(axes, (curve["warehouse_steps"], curve["time_s"] / 60.0)):
             ax.plot(x, curve["picker_pick_rate"], alpha=0.25)
-            ax.plot(x[k - 1:], smooth, label=f"{name} {trial.parent.name} ({k}-iter mean)",
+            ax.plot(x[k - 1:], smooth, label=f"{name} {run_name} ({k}-iter mean)",
                     color=ax.lines[-1].get_color())
         for explore in (False, True):
             res = evaluate_warehouse(ckpt, exp, args.episodes, args.seed, explore=explore,

@@ -15,16 +15,20 @@ def ray_session():
     ray.shutdown()
 
 
-def build(num_env_runners, overrides=(), with_experiment=False):
+def tiny_experiment(num_env_runners, overrides=()):
     from pathlib import Path
 
-    from rllib_ext import training as tr
+    import rllib_ext.training  # noqa: F401  (registers the algorithm/training sections)
     from rllib_ext.experiment import load_experiment
 
     path = Path(__file__).resolve().parents[2] / "tune_configs" / "binpack" / "alphazero_tiny.yaml"
-    experiment = load_experiment(path, [f"training.num_env_runners={num_env_runners}", *overrides])
-    algo = tr.build_algorithm_config(experiment).build_algo()
-    return (algo, experiment) if with_experiment else algo
+    return load_experiment(path, [f"training.num_env_runners={num_env_runners}", *overrides])
+
+
+def build(experiment):
+    from rllib_ext import training as tr
+
+    return tr.build_algorithm_config(experiment).build_algo()
 
 
 def runner_weights(algo, local):
@@ -38,7 +42,7 @@ def runner_weights(algo, local):
 def test_weights_reach_the_runner_and_samples_are_valid(ray_session, num_env_runners):
     from ray.rllib.core import DEFAULT_MODULE_ID
 
-    algo = build(num_env_runners)
+    algo = build(tiny_experiment(num_env_runners))
     local = num_env_runners == 0
     try:
         before = runner_weights(algo, local)
@@ -75,16 +79,16 @@ SMALL_BIN = ["env.config.bin_height=8", "env.config.bin_width=8", "env.config.nu
 def test_training_improves_the_network_alone_over_the_untrained_one(ray_session):
     """Thesis 3.1.2's claim in miniature: the policy head, playing with no search, packs
     better after self-play training than at initialisation, on instances it never trained on."""
-    from envs.common.stats import episode_seeds
+    from envs.common.stats import episode_seeds, summarise
     from rllib_ext.alphazero.evaluate import policy_head_episodes
 
-    algo, experiment = build(0, SMALL_BIN, with_experiment=True)
+    experiment = tiny_experiment(0, SMALL_BIN)
+    algo = build(experiment)
     seeds = episode_seeds(123, 100)  # self-play draws from the training seed's stream, not these
 
     def head():
-        rows = policy_head_episodes(algo.env_runner_group.local_env_runner.module, experiment.env.config, seeds)
-        return (float(np.mean([r["mean_reward"] for r in rows])),
-                float(np.mean([r["optimality_ratio"] for r in rows])))
+        m = summarise(policy_head_episodes(algo.env_runner_group.local_env_runner.module, experiment.env.config, seeds))
+        return m["mean_reward"]["mean"], m["optimality_ratio"]["mean"]
 
     try:
         reward0, optimal0 = head()

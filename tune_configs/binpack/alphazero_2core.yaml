@@ -1,5 +1,5 @@
 # AlphaZero with Ranked Reward as measured on the 2-core box (docs/results/binpack.md, section
-# "AlphaZero at the thesis's game budget"): the thesis's 300 iterations x 20 games in ~45 min.
+# "AlphaZero at the thesis's game budget"): the thesis's 300 iterations x 20 games in 14-43 min (depending on load).
 # Differences from alphazero.yaml (Table 3.1 / the authors' code), each one ours:
 #   self-play searches 64 simulations per move (evaluation 200, like the thesis);
 #   the learner trains 4 epochs over the last 4 iterations' samples;

@@ -1,7 +1,8 @@
 # AlphaZero + Ranked Reward on the fixed-demand DU1 instances (thesis Table 3.3): the same
-# algorithm section as alphazero.yaml; the env section is tune_configs/binpack/du1.yaml's.
+# algorithm section as alphazero_2core.yaml (what was measured); the env section is tune_configs/binpack/du1.yaml's.
 # Meant for fine-tuning a synthetic-trained checkpoint (docs/results/binpack.md):
-#   benchmarks/binpack_alphazero.py --config tune_configs/binpack/alphazero_du1.yaml --resume CKPT --reset-buffer
+#   benchmarks/binpack_alphazero.py --config tune_configs/binpack/alphazero_du1.yaml --resume CKPT --reset-buffer \
+#       --set training.iterations=340   # CKPT's 300 + 40 (docs/results/binpack.md)
 env:
   name: binpack
   config:
@@ -15,18 +16,23 @@ env:
     max_fill: 0.5
 algorithm:
   name: alphazero
-  num_simulations: 200      # per move (Table 3.1)
+  num_simulations: 64
+  eval_simulations: 200
   c_puct: 1.0
-  buffer_size: 100          # Ranked-Reward buffer (Table 3.1)
-  alpha: 0.75               # 75th percentile
-  buffer_eviction: smallest # authors' code; `oldest` = the thesis text
+  buffer_size: 100
+  alpha: 0.75
+  buffer_eviction: smallest
   episodes_per_iteration: 20
   greedy_after: 50
-  sample_window: 1
+  root_noise_alpha: 0.3
+  root_noise_fraction: 0.25
+  sample_window: 4
   lr: 1.0e-3
   batch_size: 64
-  num_epochs: 10
-  channels: [16, 32, 32]    # IMPALA-style ResNet, FC 256 (authors' code)
+  num_epochs: 4
+  eval_terminal_value: reward
+  eval_rollout_mix: 0.5
+  channels: [16, 32, 32]
   hidden: 256
 training:
   iterations: 300
