@@ -21,6 +21,7 @@ instance is solved alone (no batching across instances) against plain MCTS.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -107,6 +108,25 @@ def table(rows: dict, thesis: dict) -> None:
             f"{row['optimality_ratio']:.2f} | {ref_txt[2]} | {row['utilisation']:.3f} | {row['failed']:.2f} |")
 
 
+MCTS_KEEP_BEST = "mcts, keep best"
+PLAYED = "alphazero, played packing"
+
+
+def keep_best_config(config):
+    """The env config with the plain-MCTS baseline returning its best packing met (a reference row)."""
+    return dataclasses.replace(config, mcts=dataclasses.replace(config.mcts, keep_best=True))
+
+
+def played_rows(module, section, config, seeds, ranked, sims) -> dict:
+    """With ``eval_keep_best``, the same search's played packings as their own row (the thesis's protocol)."""
+    from rllib_ext.alphazero.evaluate import search_episodes
+
+    if not section.eval_keep_best:
+        return {}
+    played = dataclasses.replace(section, eval_keep_best=False)
+    return {PLAYED: summary_row(search_episodes(module, played, config, seeds, ranked, sims))}
+
+
 def evaluate(checkpoint: Path, args) -> None:
     from envs.binpack import run_baseline
     from rllib_ext.alphazero.algorithm import load_ranked_reward
@@ -136,11 +156,13 @@ def evaluate(checkpoint: Path, args) -> None:
     start = time.perf_counter()
     rows["alphazero"] = summary_row(search_episodes(module, section, config, seeds, ranked, sims))
     seconds["alphazero (lockstep)"] = (time.perf_counter() - start) / len(seeds)
+    rows.update(played_rows(module, section, config, seeds, ranked, sims))
     rows["network alone"] = summary_row(policy_head_episodes(module, config, seeds))
     for name in ("hvraa", "lego", "mcts"):
         start = time.perf_counter()
         rows[name] = summary_row(run_baseline(config, name, seeds))
         seconds[name] = (time.perf_counter() - start) / len(seeds)
+    rows[MCTS_KEEP_BEST] = summary_row(run_baseline(keep_best_config(config), "mcts", seeds))
     table(rows, THESIS)
 
     for du in ("du1", "du2"):
@@ -148,9 +170,11 @@ def evaluate(checkpoint: Path, args) -> None:
         du_config = du_exp.env.config
         du_seeds = episode_seeds(args.seed, args.du_episodes)
         du_rows = {"alphazero": summary_row(search_episodes(module, section, du_config, du_seeds, ranked, sims)),
+                   **played_rows(module, section, du_config, du_seeds, ranked, sims),
                    "network alone": summary_row(policy_head_episodes(module, du_config, du_seeds))}
         for name in ("hvraa", "lego", "mcts"):
             du_rows[name] = summary_row(run_baseline(du_config, name, du_seeds))
+        du_rows[MCTS_KEEP_BEST] = summary_row(run_baseline(keep_best_config(du_config), "mcts", du_seeds))
         log(f"\n{du.upper()} fixed-demand instances ({args.du_episodes}, episode_seeds({args.seed}, {args.du_episodes})), "
             f"network trained on synthetic instances")
         log("| policy | r̄ | r̄ thesis | U | U thesis | P(H̃ = H*) | failed |")

@@ -43,6 +43,11 @@ class MCTSConfig:
     packing, so this shrinks the tree without losing any solution."""
     reuse_tree: bool = True
     """Keep the chosen child's subtree as the next move's root."""
+    keep_best: bool = False
+    """When the episode ends, return the best finished packing any simulation met (a
+    rollout's end or a terminal leaf; highest reward, then shortest time span D~) instead
+    of the played one, if it is better, as single-player MCTS keeps its best sequence.
+    ``false``: the played packing (the thesis's baseline)."""
 
     def __post_init__(self) -> None:
         require(self.num_simulations >= 1, "num_simulations", self.num_simulations, "must be >= 1")

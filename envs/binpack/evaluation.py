@@ -46,6 +46,9 @@ def run_episode(core: BinPackCore, policy: Policy, seed: int) -> tuple[dict[str,
             break
         core.step(action)
         actions.append(int(action))
+    finish = getattr(policy, "finish", None)  # e.g. MCTS with keep_best swaps in its best packing
+    if finish is not None:
+        finish(core)
     return core.metrics(), actions
 
 

@@ -83,6 +83,7 @@ class Tree:
         self.config = config if config is not None else MCTSConfig()
         self.rng = rng if rng is not None else random.Random(0)
         self.root = Node(core.get_state())
+        self.best: Optional[tuple[tuple[float, int], State]] = None  # (rank, final state) of the best packing met
 
     # ------------------------------------------------------------------ search
     def expand_root(self) -> Node:
@@ -136,6 +137,31 @@ class Tree:
             self.root = Node(self.core.get_state())
         self.core.set_state(self.root.state)
 
+    def keep_best(self) -> bool:
+        """Put the core on the best finished packing any simulation met, if it beats the root's (True if so).
+
+        Best means the highest reward, then, among equal rewards, the shortest time
+        span D~ (so the highest utilisation U, which the reward does not see).
+        Call when the root is terminal (the played episode is over). Single-player
+        MCTS may keep its best sequence: every playout and terminal leaf is a valid
+        packing of the same instance, so returning the best one is still a solution.
+        """
+        self.core.set_state(self.root.state)
+        if self.best is not None and self.best[0] > self._rank(self.core.final_reward()):
+            self.core.set_state(self.best[1])
+            return True
+        return False
+
+    def _rank(self, reward: float) -> tuple[float, int]:
+        """How a finished packing ranks: reward first, then the shorter time span D~ (higher utilisation U)."""
+        return reward, -self.core.used_width
+
+    def _seen(self, reward: float) -> None:
+        """Remember the core's current, finished packing if it is the best met so far."""
+        rank = self._rank(reward)
+        if self.best is None or rank > self.best[0]:
+            self.best = (rank, self.core.get_state())
+
     # ------------------------------------------------------------------ internals
     def _expand(self, node: Node) -> float:
         core = self.core
@@ -145,11 +171,14 @@ class Tree:
         if not actions:
             node.terminal = True
             node.value = core.final_reward()
+            self._seen(node.value)
             return node.value
         k = len(actions)
         node.visits = np.zeros(k, dtype=np.float64)
         node.value_sum = np.zeros(k, dtype=np.float64)
         priors, value = self.evaluator(core, actions)
+        if not core.legal_actions():  # the evaluator played out to a finished packing (a rollout)
+            self._seen(core.final_reward())
         if priors is None:
             node.priors = np.full(k, 1.0 / k)
         else:
@@ -217,4 +246,12 @@ def mcts_policy(config: MCTSConfig, seed: int) -> Callable[[BinPackCore], Option
         core.set_state(here)  # the caller applies the move
         return action
 
+    def finish(core: BinPackCore) -> None:
+        """After the last move: with ``keep_best``, put ``core`` on the best packing the search met."""
+        tree = state.get("tree")
+        if config.keep_best and tree is not None and tree.core is core:
+            tree.root = Node(core.get_state())  # the played final state (the caller applied the last move)
+            tree.keep_best()
+
+    act.finish = finish
     return act

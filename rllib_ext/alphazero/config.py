@@ -66,6 +66,12 @@ class AlphaZeroSection:
     ``(1 - m) v_net + m v_playout`` (AlphaGo's mixed leaf evaluation; ours, 0 = AlphaZero / the
     thesis). A playout sees the true reward of the packing it ends in, so it tells a state that
     is about to fail from one that is merely sub-optimal; it costs one playout per leaf."""
+    eval_keep_best: bool = False
+    """``coopmarl evaluate`` returns, per instance, the best finished packing its search met
+    (a terminal leaf or, with ``eval_rollout_mix > 0``, a playout's end; highest reward, then
+    shortest time span) when that beats the played one. Single-player MCTS may keep its best
+    sequence, and it costs no extra search (ours; ``false``: the played packing, as in the
+    thesis). The ``mcts`` baseline has the same switch, ``env.config.mcts.keep_best``."""
     channels: tuple[int, ...] = (16, 32, 32)
     """Channels of the IMPALA-style ResNet stages (authors' code: 16/32/32)."""
     blocks_per_stage: int = 2

@@ -15,6 +15,7 @@ same ones ``coopmarl baseline`` and ``benchmarks/binpack_baselines.py`` use.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -63,7 +64,8 @@ def search_episodes(module, section: AlphaZeroSection, config: BinPackConfig, se
             progress(done[0], len(cores))
 
     play(cores, search_config(section), num_simulations, module.predict, terminal_value(section, ranked), greedy,
-         np.random.default_rng(seed), on_end=on_end, rollout_mix=section.eval_rollout_mix)
+         np.random.default_rng(seed), on_end=on_end, rollout_mix=section.eval_rollout_mix,
+         keep_best=section.eval_keep_best)
     return [core.metrics() for core in cores]
 
 
@@ -107,10 +109,14 @@ def evaluate_binpack(checkpoint, experiment, episodes: int, seed: int, explore: 
         start = time.perf_counter()
         results[name] = summarise(run_baseline(config, name, seeds))
         timing[name] = (time.perf_counter() - start) / max(episodes, 1)
+    if section.eval_keep_best and "mcts" in baselines:  # the same switch on the baseline, for a fair comparison
+        kept = dataclasses.replace(config, mcts=dataclasses.replace(config.mcts, keep_best=True))
+        results["mcts_keep_best"] = summarise(run_baseline(kept, "mcts", seeds))
     return {
         "policy": f"alphazero-{sims}sims-" + ("sampled" if explore else "greedy"),
         "terminal_value": section.eval_terminal_value,
         "rollout_mix": section.eval_rollout_mix,
+        "keep_best": section.eval_keep_best,
         "episodes": episodes,
         "seed": seed,
         "checkpoint": str(checkpoint),

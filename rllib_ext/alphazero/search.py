@@ -139,7 +139,9 @@ class NetworkTree(Tree):
         while legal:
             core.apply(legal[int(rand() * len(legal))])
             legal = core.legal_actions()
-        self._rollout_value = self.terminal_value(core.final_reward())
+        reward = core.final_reward()
+        self._seen(reward)
+        self._rollout_value = self.terminal_value(reward)
         core.set_state(start)
 
     def _open(self, path: list[tuple[Node, int]], node: Node) -> bool:
@@ -149,7 +151,9 @@ class NetworkTree(Tree):
         node.actions = actions
         if not actions:
             node.terminal = True
-            node.value = self.terminal_value(core.final_reward())
+            reward = core.final_reward()
+            self._seen(reward)
+            node.value = self.terminal_value(reward)
             self._backup(path, node.value)
             return False
         node.visits = np.zeros(len(actions))
@@ -206,6 +210,7 @@ class NetworkTree(Tree):
         """Re-root at the core's current state (after ``core.reset``/``load``) and clear the cache."""
         self.root = Node(self.core.get_state())
         self.cache.clear()
+        self.best = None
         self._pending = None
 
 
@@ -243,7 +248,7 @@ def play(cores: Sequence[BinPackCore], config: MCTSConfig, num_simulations: int,
          terminal_value: Callable[[float], float], greedy: bool, rng: np.random.Generator,
          on_move: Callable[[int, np.ndarray, np.ndarray, np.ndarray], None] | None = None,
          on_end: Callable[[int], None] | None = None, root_noise: tuple[float, float] | None = None,
-         rollout_mix: float = 0.0) -> None:
+         rollout_mix: float = 0.0, keep_best: bool = False) -> None:
     """Play every core's loaded episode to the end with network-guided search, in lockstep.
 
     ``on_move(game, observation, mask, visit_distribution)`` is called before each
@@ -254,7 +259,10 @@ def play(cores: Sequence[BinPackCore], config: MCTSConfig, num_simulations: int,
     priors (self-play exploration), or None. ``rollout_mix``: weight ``m`` of
     one random playout's terminal value in each new leaf's value,
     ``(1 - m) v_net + m v_playout`` (AlphaGo's mixed leaf evaluation; 0: the
-    network alone, as AlphaZero).
+    network alone, as AlphaZero). ``keep_best``: when a game ends, put its core on
+    the best finished packing the search met (a terminal leaf or a playout's end)
+    if that beats the played one, as single-player MCTS keeps its best sequence;
+    for evaluation only (the moves passed to ``on_move`` are the played ones).
     """
     trees = [NetworkTree(core, config, terminal_value, random.Random(int(rng.integers(1 << 31))),
                          root_noise=root_noise, rollout_mix=rollout_mix,
@@ -278,6 +286,8 @@ def play(cores: Sequence[BinPackCore], config: MCTSConfig, num_simulations: int,
             tree.advance(action)
             if tree.done:
                 tree.core.set_state(tree.root.state)
+                if keep_best:
+                    tree.keep_best()
                 active.remove(i)
                 if on_end:
                     on_end(i)

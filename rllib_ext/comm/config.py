@@ -56,6 +56,12 @@ class EcclesSection:
     ``exponential`` lambda exp(-t/c), ``none`` (0: the no-entropy ablation)."""
     entropy_schedule_epochs: float = 300.0
     """c (epochs) of the schedule (the author's 300; thesis sweeps 100..500)."""
+    schedule_entropy_target: bool = False
+    """Also scale the per-sample term's weight (``entropy_target_weight``) by the
+    schedule's factor lambda(t) / lambda. ``false`` is the author's code (only the
+    batch-marginal term decays). ``true`` lets the speaker drop synonyms once the
+    schedule ends: the per-sample target keeps each image's message distribution
+    near ``entropy_target`` nats, which is cheapest to pay with synonyms."""
     pl_coeff: float = 0.01
     """Weight of the positive-listening term L_pl in the listener loss."""
     ce_coeff: float = 0.001
@@ -87,7 +93,7 @@ class EcclesSection:
     def learner_config(self) -> dict:
         """The loss settings the Learner reads (``learner_config_dict``)."""
         keys = ("reward_baseline", "loss_reduction", "ps_coeff", "entropy_weight", "entropy_target_weight", "entropy_target", "entropy_schedule",
-                "entropy_schedule_epochs", "pl_coeff", "ce_coeff", "listener_entropy_coeff")
+                "entropy_schedule_epochs", "schedule_entropy_target", "pl_coeff", "ce_coeff", "listener_entropy_coeff")
         return {k: getattr(self, k) for k in keys}
 
 

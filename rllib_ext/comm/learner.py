@@ -50,6 +50,14 @@ class EcclesLearner(TorchLearner):
         return biases.entropy_weight(c["entropy_schedule"], c["entropy_weight"], self.epoch,
                                      c["entropy_schedule_epochs"])
 
+    def current_entropy_target_weight(self) -> float:
+        """beta(t): the per-sample term's weight, scaled by the schedule when ``schedule_entropy_target``."""
+        c = self.config.learner_config_dict
+        if not c.get("schedule_entropy_target", False):
+            return float(c["entropy_target_weight"])
+        factor = biases.entropy_weight(c["entropy_schedule"], 1.0, self.epoch, c["entropy_schedule_epochs"])
+        return float(c["entropy_target_weight"]) * factor
+
     def compute_loss_for_module(self, *, module_id, config, batch, fwd_out):
         c = config.learner_config_dict
         module = self.module[module_id].unwrapped()
@@ -71,10 +79,11 @@ class EcclesLearner(TorchLearner):
                                   key=module_id, window=1)
             return total
         weight = self.current_entropy_weight()
-        ps = scale * biases.positive_signalling_loss(logits, weight, c["entropy_target_weight"], c["entropy_target"])
+        target_weight = self.current_entropy_target_weight()
+        ps = scale * biases.positive_signalling_loss(logits, weight, target_weight, c["entropy_target"])
         total = policy_loss + c["ps_coeff"] * ps
         self.metrics.log_dict({"policy_loss": policy_loss, "positive_signalling_loss": ps,
                                "entropy": entropy.mean(), "batch_mean_entropy": biases.batch_mean_entropy(logits),
-                               "entropy_weight": weight},
+                               "entropy_weight": weight, "entropy_target_weight": target_weight},
                               key=module_id, window=1)
         return total

@@ -121,3 +121,41 @@ def test_plot_baseline_writes_a_png(tmp_path):
     path = tmp_path / "packing.png"
     bp.plot_baseline(BinPackConfig(), "hvraa", SEEDS[0], str(path))
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def packing_errors(core: BinPackCore) -> list[str]:
+    """What is wrong with the core's packing as a finished one (empty: every item placed, no overlap, H~ right)."""
+    errors, top = [], 0
+    for i in range(core.n):
+        x, rows = core.xs[i], core.rows[i]
+        if x < 0:
+            errors.append(f"item {i} unplaced")
+            continue
+        if bin(rows).count("1") != core.heights[i] or x + core.durations[i] > core.bin_width:
+            errors.append(f"item {i} has the wrong size or leaves the bin")
+        for j in range(i):
+            if core.xs[j] >= 0 and core.rows[j] & rows and \
+                    x < core.xs[j] + core.durations[j] and core.xs[j] < x + core.durations[i]:
+                errors.append(f"items {j} and {i} overlap")
+        top = max(top, rows.bit_length())
+    if top != core.height:
+        errors.append(f"height {core.height} but the items reach {top}")
+    return errors
+
+
+def test_mcts_keep_best_returns_a_valid_packing_never_worse_than_the_played_one():
+    played_config = BinPackConfig(mcts=MCTSConfig(num_simulations=15))
+    kept_config = BinPackConfig(mcts=MCTSConfig(num_simulations=15, keep_best=True))
+    played, kept = BinPackCore(played_config), BinPackCore(kept_config)
+    gains = []
+    for seed in SEEDS:
+        p, p_actions = bp.run_episode(played, bp.make_policy("mcts", played_config, seed), seed)
+        k, k_actions = bp.run_episode(kept, bp.make_policy("mcts", kept_config, seed), seed)
+        assert k_actions == p_actions  # the switch changes what is returned, not how the search plays
+        assert packing_errors(kept) == []
+        assert kept.metrics() == k and k["mean_reward"] >= p["mean_reward"]
+        if k["mean_reward"] == p["mean_reward"]:  # ties go to the shorter time span, i.e. the higher U
+            assert kept.used_width <= played.used_width and k["utilisation"] >= p["utilisation"]
+        gains.append(k["mean_reward"] - p["mean_reward"])
+    # 15 simulations per move play poorly; among their ~150 playouts a better packing turns up on some instances
+    assert max(gains) > 0.05

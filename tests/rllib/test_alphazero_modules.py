@@ -264,3 +264,28 @@ def test_playout_restores_the_state_and_values_a_real_packing():
         values.add(tree._rollout_value)
     # every value is 2 r - 1 of a finished packing: r = H*/H or 0 (failed)
     assert all(-1.0 <= v <= 1.0 for v in values) and len(values) > 1
+
+
+def test_keep_best_returns_the_best_packing_the_search_met():
+    from tests.envs.test_binpack_baselines import packing_errors
+
+    config, seeds = BinPackConfig(), list(range(12))
+    finals = {}
+    for keep in (False, True):
+        cores = []
+        for s in seeds:
+            core = BinPackCore(config)
+            core.reset(s)
+            cores.append(core)
+        moves = [[] for _ in seeds]
+        play(cores, MCTSConfig(rule="puct", exploration=1.0), 10, uniform_evaluator([]), lambda r: 2 * r - 1,
+             greedy=True, rng=np.random.default_rng(0), rollout_mix=0.5, keep_best=keep,
+             on_move=lambda i, obs, mask, visits: moves[i].append(visits.copy()))
+        finals[keep] = ([c.final_reward() for c in cores], moves)
+        if keep:
+            assert all(packing_errors(c) == [] for c in cores)
+    (played, played_moves), (kept, kept_moves) = finals[False], finals[True]
+    for a, b in zip(played_moves, kept_moves):  # the same search and moves: only the returned packing differs
+        np.testing.assert_array_equal(np.stack(a), np.stack(b))
+    assert all(k >= p for k, p in zip(kept, played))
+    assert max(k - p for k, p in zip(kept, played)) > 0.05

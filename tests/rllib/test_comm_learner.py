@@ -69,3 +69,22 @@ def test_mean_reduction_divides_the_per_game_terms_by_the_batch_size():
     assert float(total_mean) == pytest.approx(float(total_sum) / logits.shape[0], rel=1e-5)
     assert float(total_sum) == pytest.approx(float(biases.reinforce_loss(logits, actions, rewards)
                                                    + 0.1 * biases.positive_signalling_loss(logits, 32.0)), rel=1e-5)
+
+
+@pytest.mark.parametrize("scheduled", [False, True])
+def test_schedule_entropy_target_decays_beta_with_lambda(scheduled):
+    """With ``schedule_entropy_target`` the per-sample term follows lambda's linear factor; without, only lambda decays."""
+    learner, config = learner_for(entropy_schedule="linear", entropy_schedule_epochs=4.0, entropy_weight=8.0,
+                                  entropy_target_weight=0.5, schedule_entropy_target=scheduled)
+    logits, actions, rewards = batch()
+    kw = dict(module_id="speaker", config=config, batch={Columns.ACTIONS: actions, Columns.REWARDS: rewards},
+              fwd_out={Columns.ACTION_DIST_INPUTS: logits})
+    for epoch, factor in [(0.0, 1.0), (1.0, 0.75), (3.0, 0.25), (6.0, 0.0)]:
+        learner.epoch = epoch
+        beta = 0.5 * factor if scheduled else 0.5
+        expected = biases.reinforce_loss(logits, actions, rewards) + 0.1 * biases.positive_signalling_loss(
+            logits, 8.0 * factor, beta, 1.0)
+        assert float(learner.compute_loss_for_module(**kw)) == pytest.approx(float(expected), rel=1e-5)
+    # once both weights are 0, the speaker's loss is plain REINFORCE only when beta was scheduled too
+    plain = float(biases.reinforce_loss(logits, actions, rewards))
+    assert (float(learner.compute_loss_for_module(**kw)) == pytest.approx(plain, rel=1e-6)) == scheduled
