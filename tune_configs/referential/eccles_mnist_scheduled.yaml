@@ -3,7 +3,7 @@
 # scheduling the per-sample term too"). Differences from eccles_mnist.yaml:
 #   80 epochs, linear schedule with c = 40 (half the run, like our 40-epoch runs' c = 20);
 #   schedule_entropy_target: the per-sample term's weight decays with lambda (the author's
-#   code decays only lambda; with it on, c(B) stays at 14-16 after lambda = 0);
+#   code decays only lambda, and then c(B) stayed at 14-16 after lambda = 0);
 #   heads 256 wide (the author's 1024; what the benchmark measured).
 #   coopmarl train tune_configs/referential/eccles_mnist_scheduled.yaml
 #   coopmarl tune  tune_configs/referential/eccles_mnist_scheduled.yaml   # seeds 0-2
