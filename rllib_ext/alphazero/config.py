@@ -24,6 +24,9 @@ class AlphaZeroSection:
     """Simulations per move in ``coopmarl evaluate``; default ``num_simulations``."""
     c_puct: float = 1.0
     """PUCT exploration constant: ``Q + c_puct P sqrt(N) / (1 + n)`` (authors' code: 1)."""
+    eval_c_puct: Optional[float] = None
+    """``c_puct`` of the ``coopmarl evaluate`` search (default: ``c_puct``). A wider search meets
+    more distinct finished packings, which is what ``eval_keep_best`` returns the best of."""
     first_play_value: float = 0.0
     """Q assumed for an unvisited child, on the value scale [-1, 1] (authors' code: 0)."""
     dedupe_items: bool = True
@@ -84,6 +87,8 @@ class AlphaZeroSection:
         if self.eval_simulations is not None:
             require(self.eval_simulations >= 1, "eval_simulations", self.eval_simulations, "must be >= 1")
         require(self.c_puct > 0, "c_puct", self.c_puct, "must be > 0")
+        if self.eval_c_puct is not None:
+            require(self.eval_c_puct > 0, "eval_c_puct", self.eval_c_puct, "must be > 0")
         require(-1.0 <= self.first_play_value <= 1.0, "first_play_value", self.first_play_value,
                 "must be in [-1, 1] (the value scale)")
         require(self.buffer_size >= 1, "buffer_size", self.buffer_size, "must be >= 1")
@@ -108,6 +113,10 @@ class AlphaZeroSection:
     def root_noise(self) -> Optional[tuple[float, float]]:
         """``(alpha, fraction)`` for self-play, or None when the noise is off."""
         return (self.root_noise_alpha, self.root_noise_fraction) if self.root_noise_alpha > 0 else None
+
+    @property
+    def c_puct_for_evaluation(self) -> float:
+        return self.eval_c_puct if self.eval_c_puct is not None else self.c_puct
 
     @property
     def simulations_for_evaluation(self) -> int:

@@ -33,9 +33,10 @@ from rllib_ext.alphazero.search import play
 EPISODE_METRICS = ("mean_reward", "optimality_ratio", "utilisation", "failed")
 
 
-def search_config(section: AlphaZeroSection) -> MCTSConfig:
-    """The PUCT settings of the tree search from the algorithm section."""
-    return MCTSConfig(num_simulations=section.num_simulations, rule="puct", exploration=section.c_puct,
+def search_config(section: AlphaZeroSection, evaluation: bool = False) -> MCTSConfig:
+    """The PUCT settings of the tree search from the algorithm section (``evaluation``: ``eval_c_puct``)."""
+    c_puct = section.c_puct_for_evaluation if evaluation else section.c_puct
+    return MCTSConfig(num_simulations=section.num_simulations, rule="puct", exploration=c_puct,
                       first_play_value=section.first_play_value, dedupe_items=section.dedupe_items,
                       reuse_tree=section.reuse_tree)
 

@@ -63,7 +63,7 @@ def search_episodes(module, section: AlphaZeroSection, config: BinPackConfig, se
         if progress:
             progress(done[0], len(cores))
 
-    play(cores, search_config(section), num_simulations, module.predict, terminal_value(section, ranked), greedy,
+    play(cores, search_config(section, evaluation=True), num_simulations, module.predict, terminal_value(section, ranked), greedy,
          np.random.default_rng(seed), on_end=on_end, rollout_mix=section.eval_rollout_mix,
          keep_best=section.eval_keep_best)
     return [core.metrics() for core in cores]

@@ -191,6 +191,19 @@ def test_evaluation_terminal_value_options():
     assert reward(0.0) == -1.0 and reward(0.9) == pytest.approx(0.8) and reward(1.0) == 1.0
 
 
+def test_evaluation_c_puct_overrides_only_the_evaluation_search():
+    from envs.common.config import ConfigError
+    from rllib_ext.alphazero.config import AlphaZeroSection
+    from rllib_ext.alphazero.env_runner import search_config
+
+    default = AlphaZeroSection(c_puct=1.5)
+    assert search_config(default).exploration == search_config(default, evaluation=True).exploration == 1.5
+    wide = AlphaZeroSection(c_puct=1.5, eval_c_puct=2.5)
+    assert search_config(wide).exploration == 1.5 and search_config(wide, evaluation=True).exploration == 2.5
+    with pytest.raises(ConfigError, match="eval_c_puct"):
+        AlphaZeroSection(eval_c_puct=0.0)
+
+
 def _searched_tree(root_noise, seed=3):
     core = BinPackCore(TINY)
     core.reset(seed)
