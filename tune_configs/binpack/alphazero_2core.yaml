@@ -5,7 +5,10 @@
 #   the learner trains 4 epochs over the last 4 iterations' samples;
 #   Dirichlet noise (alpha 0.3, weight 0.25) on each self-play root;
 #   evaluation values finished packings by 2r - 1 and mixes one random playout into each
-#   leaf value with weight 0.5 (chosen on the validation instances episode_seeds(1, 100)).
+#   leaf value with weight 0.5 (chosen on the validation instances episode_seeds(1, 100));
+#   evaluation returns the best finished packing its search met (eval_keep_best) with a wider
+#   search (eval_c_puct 2, also chosen on the validation instances). The benchmark prints the
+#   played packings ("alphazero, played packing") and MCTS with the same switch beside it.
 env:
   name: binpack
   config:
@@ -33,6 +36,8 @@ algorithm:
   num_epochs: 4
   eval_terminal_value: reward
   eval_rollout_mix: 0.5
+  eval_keep_best: true
+  eval_c_puct: 2.0
   channels: [16, 32, 32]
   hidden: 256
 training:

@@ -32,6 +32,8 @@ algorithm:
   num_epochs: 4
   eval_terminal_value: reward
   eval_rollout_mix: 0.5
+  eval_keep_best: true
+  eval_c_puct: 2.0
   channels: [16, 32, 32]
   hidden: 256
 training:
