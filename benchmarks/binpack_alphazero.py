@@ -31,7 +31,7 @@ from pathlib import Path
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from envs.binpack import summary_row  # noqa: E402
+from envs.binpack import summary_row, with_keep_best  # noqa: E402
 from envs.common.stats import episode_seeds  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
@@ -112,11 +112,6 @@ MCTS_KEEP_BEST = "mcts, keep best"
 PLAYED = "alphazero, played packing"
 
 
-def keep_best_config(config):
-    """The env config with the plain-MCTS baseline returning its best packing met (a reference row)."""
-    return dataclasses.replace(config, mcts=dataclasses.replace(config.mcts, keep_best=True))
-
-
 def played_rows(module, section, config, seeds, ranked, sims) -> dict:
     """With ``eval_keep_best``, the same search's played packings as their own row (the thesis's protocol)."""
     from rllib_ext.alphazero.evaluate import search_episodes
@@ -162,7 +157,7 @@ def evaluate(checkpoint: Path, args) -> None:
         start = time.perf_counter()
         rows[name] = summary_row(run_baseline(config, name, seeds))
         seconds[name] = (time.perf_counter() - start) / len(seeds)
-    rows[MCTS_KEEP_BEST] = summary_row(run_baseline(keep_best_config(config), "mcts", seeds))
+    rows[MCTS_KEEP_BEST] = summary_row(run_baseline(with_keep_best(config), "mcts", seeds))
     table(rows, THESIS)
 
     for du in ("du1", "du2"):
@@ -174,7 +169,7 @@ def evaluate(checkpoint: Path, args) -> None:
                    "network alone": summary_row(policy_head_episodes(module, du_config, du_seeds))}
         for name in ("hvraa", "lego", "mcts"):
             du_rows[name] = summary_row(run_baseline(du_config, name, du_seeds))
-        du_rows[MCTS_KEEP_BEST] = summary_row(run_baseline(keep_best_config(du_config), "mcts", du_seeds))
+        du_rows[MCTS_KEEP_BEST] = summary_row(run_baseline(with_keep_best(du_config), "mcts", du_seeds))
         log(f"\n{du.upper()} fixed-demand instances ({args.du_episodes}, episode_seeds({args.seed}, {args.du_episodes})), "
             f"network trained on synthetic instances")
         log("| policy | r̄ | r̄ thesis | U | U thesis | P(H̃ = H*) | failed |")

@@ -15,7 +15,7 @@ The action formulation is the authors' *item x column* one (150 actions for
 
 from typing import Any
 
-from envs.binpack.config import BinPackConfig, MCTSConfig
+from envs.binpack.config import BinPackConfig, MCTSConfig, with_keep_best
 from envs.binpack.core import BinPackCore
 from envs.binpack.evaluation import (
     METRICS, POLICIES, make_policy, plot_baseline, plot_packing, run_baseline, run_episode, summary_row,
@@ -41,7 +41,7 @@ def gym_env(**config: Any) -> BinPackEnv:
 __all__ = [
     "BinPackConfig", "MCTSConfig", "BinPackCore", "BinPackEnv", "BinPackInstance", "METRICS", "POLICIES",
     "HEURISTICS", "hvraa", "lego", "make_policy", "plot_baseline", "plot_packing", "run_baseline",
-    "run_episode", "summary_row", "fixed_demand_instance", "guillotine_instance", "load_instances",
+    "run_episode", "with_keep_best", "summary_row", "fixed_demand_instance", "guillotine_instance", "load_instances",
     "save_instances", "Node", "RolloutEvaluator", "Tree", "mcts_policy", "CONFIG_CLASS", "BASELINES",
     "gym_env",
 ]

@@ -8,6 +8,7 @@ field and the value). Build them from YAML mappings with
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Literal, Optional
 
@@ -52,6 +53,11 @@ class MCTSConfig:
     def __post_init__(self) -> None:
         require(self.num_simulations >= 1, "num_simulations", self.num_simulations, "must be >= 1")
         require(self.exploration >= 0.0, "exploration", self.exploration, "must be >= 0")
+
+
+def with_keep_best(config: BinPackConfig) -> BinPackConfig:
+    """``config`` with its plain-MCTS baseline returning the best packing it met (``mcts.keep_best``)."""
+    return dataclasses.replace(config, mcts=dataclasses.replace(config.mcts, keep_best=True))
 
 
 Generator = Literal["guillotine", "fixed_demand", "file"]

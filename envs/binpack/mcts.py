@@ -157,7 +157,9 @@ class Tree:
         return reward, -self.core.used_width
 
     def _seen(self, reward: float) -> None:
-        """Remember the core's current, finished packing if it is the best met so far."""
+        """With ``keep_best``, remember the core's current, finished packing if it is the best met so far."""
+        if not self.config.keep_best:
+            return
         rank = self._rank(reward)
         if self.best is None or rank > self.best[0]:
             self.best = (rank, self.core.get_state())
@@ -250,8 +252,7 @@ def mcts_policy(config: MCTSConfig, seed: int) -> Callable[[BinPackCore], Option
         """After the last move: with ``keep_best``, put ``core`` on the best packing the search met."""
         tree = state.get("tree")
         if config.keep_best and tree is not None and tree.core is core:
-            tree.root = Node(core.get_state())  # the played final state (the caller applied the last move)
-            tree.keep_best()
+            tree.keep_best()  # the root is the played final state: act() advanced it with the last move
 
     act.finish = finish
     return act

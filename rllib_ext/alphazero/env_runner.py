@@ -34,11 +34,14 @@ EPISODE_METRICS = ("mean_reward", "optimality_ratio", "utilisation", "failed")
 
 
 def search_config(section: AlphaZeroSection, evaluation: bool = False) -> MCTSConfig:
-    """The PUCT settings of the tree search from the algorithm section (``evaluation``: ``eval_c_puct``)."""
-    c_puct = section.c_puct_for_evaluation if evaluation else section.c_puct
-    return MCTSConfig(num_simulations=section.num_simulations, rule="puct", exploration=c_puct,
+    """The PUCT settings of the tree search from the algorithm section.
+
+    ``evaluation``: the ``coopmarl evaluate`` search (``eval_c_puct``, ``eval_keep_best``).
+    """
+    return MCTSConfig(num_simulations=section.num_simulations, rule="puct",
+                      exploration=section.c_puct_for_evaluation if evaluation else section.c_puct,
                       first_play_value=section.first_play_value, dedupe_items=section.dedupe_items,
-                      reuse_tree=section.reuse_tree)
+                      reuse_tree=section.reuse_tree, keep_best=evaluation and section.eval_keep_best)
 
 
 def binpack_config(env_config: Any) -> BinPackConfig:

@@ -15,7 +15,6 @@ same ones ``coopmarl baseline`` and ``benchmarks/binpack_baselines.py`` use.
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -23,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from envs.binpack import BinPackConfig, BinPackCore, run_baseline
+from envs.binpack import BinPackConfig, BinPackCore, run_baseline, with_keep_best
 from envs.common.stats import episode_seeds, summarise
 from rllib_ext.alphazero.algorithm import load_ranked_reward
 from rllib_ext.alphazero.config import AlphaZeroSection
@@ -64,8 +63,7 @@ def search_episodes(module, section: AlphaZeroSection, config: BinPackConfig, se
             progress(done[0], len(cores))
 
     play(cores, search_config(section, evaluation=True), num_simulations, module.predict, terminal_value(section, ranked), greedy,
-         np.random.default_rng(seed), on_end=on_end, rollout_mix=section.eval_rollout_mix,
-         keep_best=section.eval_keep_best)
+         np.random.default_rng(seed), on_end=on_end, rollout_mix=section.eval_rollout_mix)
     return [core.metrics() for core in cores]
 
 
@@ -110,8 +108,7 @@ def evaluate_binpack(checkpoint, experiment, episodes: int, seed: int, explore: 
         results[name] = summarise(run_baseline(config, name, seeds))
         timing[name] = (time.perf_counter() - start) / max(episodes, 1)
     if section.eval_keep_best and "mcts" in baselines:  # the same switch on the baseline, for a fair comparison
-        kept = dataclasses.replace(config, mcts=dataclasses.replace(config.mcts, keep_best=True))
-        results["mcts_keep_best"] = summarise(run_baseline(kept, "mcts", seeds))
+        results["mcts_keep_best"] = summarise(run_baseline(with_keep_best(config), "mcts", seeds))
     return {
         "policy": f"alphazero-{sims}sims-" + ("sampled" if explore else "greedy"),
         "terminal_value": section.eval_terminal_value,

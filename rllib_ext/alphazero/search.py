@@ -248,7 +248,7 @@ def play(cores: Sequence[BinPackCore], config: MCTSConfig, num_simulations: int,
          terminal_value: Callable[[float], float], greedy: bool, rng: np.random.Generator,
          on_move: Callable[[int, np.ndarray, np.ndarray, np.ndarray], None] | None = None,
          on_end: Callable[[int], None] | None = None, root_noise: tuple[float, float] | None = None,
-         rollout_mix: float = 0.0, keep_best: bool = False) -> None:
+         rollout_mix: float = 0.0) -> None:
     """Play every core's loaded episode to the end with network-guided search, in lockstep.
 
     ``on_move(game, observation, mask, visit_distribution)`` is called before each
@@ -259,10 +259,9 @@ def play(cores: Sequence[BinPackCore], config: MCTSConfig, num_simulations: int,
     priors (self-play exploration), or None. ``rollout_mix``: weight ``m`` of
     one random playout's terminal value in each new leaf's value,
     ``(1 - m) v_net + m v_playout`` (AlphaGo's mixed leaf evaluation; 0: the
-    network alone, as AlphaZero). ``keep_best``: when a game ends, put its core on
-    the best finished packing the search met (a terminal leaf or a playout's end)
-    if that beats the played one, as single-player MCTS keeps its best sequence;
-    for evaluation only (the moves passed to ``on_move`` are the played ones).
+    network alone, as AlphaZero). With ``config.keep_best``, a finished game's core
+    is put on the best packing the search met (a terminal leaf or a playout's end)
+    if that beats the played one; the moves passed to ``on_move`` are the played ones.
     """
     trees = [NetworkTree(core, config, terminal_value, random.Random(int(rng.integers(1 << 31))),
                          root_noise=root_noise, rollout_mix=rollout_mix,
@@ -286,7 +285,7 @@ def play(cores: Sequence[BinPackCore], config: MCTSConfig, num_simulations: int,
             tree.advance(action)
             if tree.done:
                 tree.core.set_state(tree.root.state)
-                if keep_best:
+                if config.keep_best:
                     tree.keep_best()
                 active.remove(i)
                 if on_end:

@@ -291,8 +291,8 @@ def test_keep_best_returns_the_best_packing_the_search_met():
             core.reset(s)
             cores.append(core)
         moves = [[] for _ in seeds]
-        play(cores, MCTSConfig(rule="puct", exploration=1.0), 10, uniform_evaluator([]), lambda r: 2 * r - 1,
-             greedy=True, rng=np.random.default_rng(0), rollout_mix=0.5, keep_best=keep,
+        play(cores, MCTSConfig(rule="puct", exploration=1.0, keep_best=keep), 10, uniform_evaluator([]),
+             lambda r: 2 * r - 1, greedy=True, rng=np.random.default_rng(0), rollout_mix=0.5,
              on_move=lambda i, obs, mask, visits: moves[i].append(visits.copy()))
         finals[keep] = ([c.final_reward() for c in cores], moves)
         if keep:
