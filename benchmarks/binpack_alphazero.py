@@ -21,7 +21,6 @@ instance is solved alone (no batching across instances) against plain MCTS.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import sys
@@ -112,14 +111,16 @@ MCTS_KEEP_BEST = "mcts, keep best"
 PLAYED = "alphazero, played packing"
 
 
-def played_rows(module, section, config, seeds, ranked, sims) -> dict:
-    """With ``eval_keep_best``, the same search's played packings as their own row (the thesis's protocol)."""
+def search_rows(module, section, config, seeds, ranked, sims) -> dict:
+    """The search's row and, with ``eval_keep_best``, its played packings as their own row (the
+    thesis's protocol), both from one search."""
     from rllib_ext.alphazero.evaluate import search_episodes
 
-    if not section.eval_keep_best:
-        return {}
-    played = dataclasses.replace(section, eval_keep_best=False)
-    return {PLAYED: summary_row(search_episodes(module, played, config, seeds, ranked, sims))}
+    played: list = []
+    rows = {"alphazero": summary_row(search_episodes(module, section, config, seeds, ranked, sims, played=played))}
+    if section.eval_keep_best:
+        rows[PLAYED] = summary_row(played)
+    return rows
 
 
 def evaluate(checkpoint: Path, args) -> None:
@@ -149,9 +150,8 @@ def evaluate(checkpoint: Path, args) -> None:
     rows, seconds = {}, {}
     config = experiment.env.config
     start = time.perf_counter()
-    rows["alphazero"] = summary_row(search_episodes(module, section, config, seeds, ranked, sims))
+    rows.update(search_rows(module, section, config, seeds, ranked, sims))
     seconds["alphazero (lockstep)"] = (time.perf_counter() - start) / len(seeds)
-    rows.update(played_rows(module, section, config, seeds, ranked, sims))
     rows["network alone"] = summary_row(policy_head_episodes(module, config, seeds))
     for name in ("hvraa", "lego", "mcts"):
         start = time.perf_counter()
@@ -164,8 +164,7 @@ def evaluate(checkpoint: Path, args) -> None:
         du_exp = load_yaml_experiment(REPO / "tune_configs" / "binpack" / f"{du}.yaml")
         du_config = du_exp.env.config
         du_seeds = episode_seeds(args.seed, args.du_episodes)
-        du_rows = {"alphazero": summary_row(search_episodes(module, section, du_config, du_seeds, ranked, sims)),
-                   **played_rows(module, section, du_config, du_seeds, ranked, sims),
+        du_rows = {**search_rows(module, section, du_config, du_seeds, ranked, sims),
                    "network alone": summary_row(policy_head_episodes(module, du_config, du_seeds))}
         for name in ("hvraa", "lego", "mcts"):
             du_rows[name] = summary_row(run_baseline(du_config, name, du_seeds))

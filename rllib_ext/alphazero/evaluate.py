@@ -48,8 +48,12 @@ def terminal_value(section: AlphaZeroSection, ranked):
 
 def search_episodes(module, section: AlphaZeroSection, config: BinPackConfig, seeds: Sequence[int],
                     ranked, num_simulations: int, greedy: bool = True, seed: int = 0,
-                    progress=None) -> list[dict[str, float]]:
-    """Metrics of network-guided search on the instances of ``seeds`` (played in lockstep)."""
+                    progress=None, played: list | None = None) -> list[dict[str, float]]:
+    """Metrics of network-guided search on the instances of ``seeds`` (played in lockstep).
+
+    ``played``: a list that receives, in ``seeds`` order, the metrics of the packings
+    the search played (they differ from the returned ones only with ``eval_keep_best``).
+    """
     cores = []
     for s in seeds:
         core = BinPackCore(config)
@@ -62,8 +66,16 @@ def search_episodes(module, section: AlphaZeroSection, config: BinPackConfig, se
         if progress:
             progress(done[0], len(cores))
 
+    played_metrics: dict[int, dict[str, float]] = {}
+
+    def on_played(i):
+        played_metrics[i] = cores[i].metrics()
+
     play(cores, search_config(section, evaluation=True), num_simulations, module.predict, terminal_value(section, ranked), greedy,
-         np.random.default_rng(seed), on_end=on_end, rollout_mix=section.eval_rollout_mix)
+         np.random.default_rng(seed), on_end=on_end, rollout_mix=section.eval_rollout_mix,
+         on_played=None if played is None else on_played)
+    if played is not None:  # an instance finished before any move was played at its reset state
+        played.extend(played_metrics.get(i, core.metrics()) for i, core in enumerate(cores))
     return [core.metrics() for core in cores]
 
 

@@ -248,7 +248,7 @@ def play(cores: Sequence[BinPackCore], config: MCTSConfig, num_simulations: int,
          terminal_value: Callable[[float], float], greedy: bool, rng: np.random.Generator,
          on_move: Callable[[int, np.ndarray, np.ndarray, np.ndarray], None] | None = None,
          on_end: Callable[[int], None] | None = None, root_noise: tuple[float, float] | None = None,
-         rollout_mix: float = 0.0) -> None:
+         rollout_mix: float = 0.0, on_played: Callable[[int], None] | None = None) -> None:
     """Play every core's loaded episode to the end with network-guided search, in lockstep.
 
     ``on_move(game, observation, mask, visit_distribution)`` is called before each
@@ -262,6 +262,8 @@ def play(cores: Sequence[BinPackCore], config: MCTSConfig, num_simulations: int,
     network alone, as AlphaZero). With ``config.keep_best``, a finished game's core
     is put on the best packing the search met (a terminal leaf or a playout's end)
     if that beats the played one; the moves passed to ``on_move`` are the played ones.
+    ``on_played(game)`` is called when a game's played packing is finished, before
+    that swap (the core is then at the played state).
     """
     trees = [NetworkTree(core, config, terminal_value, random.Random(int(rng.integers(1 << 31))),
                          root_noise=root_noise, rollout_mix=rollout_mix,
@@ -285,6 +287,8 @@ def play(cores: Sequence[BinPackCore], config: MCTSConfig, num_simulations: int,
             tree.advance(action)
             if tree.done:
                 tree.core.set_state(tree.root.state)
+                if on_played:
+                    on_played(i)
                 if config.keep_best:
                     tree.keep_best()
                 active.remove(i)

@@ -291,14 +291,35 @@ def test_keep_best_returns_the_best_packing_the_search_met():
             core.reset(s)
             cores.append(core)
         moves = [[] for _ in seeds]
+        at_played = {}
         play(cores, MCTSConfig(rule="puct", exploration=1.0, keep_best=keep), 10, uniform_evaluator([]),
              lambda r: 2 * r - 1, greedy=True, rng=np.random.default_rng(0), rollout_mix=0.5,
-             on_move=lambda i, obs, mask, visits: moves[i].append(visits.copy()))
-        finals[keep] = ([c.final_reward() for c in cores], moves)
+             on_move=lambda i, obs, mask, visits: moves[i].append(visits.copy()),
+             on_played=lambda i: at_played.__setitem__(i, cores[i].final_reward()))
+        finals[keep] = ([c.final_reward() for c in cores], moves, [at_played[i] for i in range(len(seeds))])
         if keep:
             assert all(packing_errors(c) == [] for c in cores)
-    (played, played_moves), (kept, kept_moves) = finals[False], finals[True]
+    (played, played_moves, _), (kept, kept_moves, kept_at_played) = finals[False], finals[True]
     for a, b in zip(played_moves, kept_moves):  # the same search and moves: only the returned packing differs
         np.testing.assert_array_equal(np.stack(a), np.stack(b))
+    assert kept_at_played == played  # on_played sees the played packing, before the swap
     assert all(k >= p for k, p in zip(kept, played))
     assert max(k - p for k, p in zip(kept, played)) > 0.05
+
+
+def test_search_episodes_reports_the_played_packings_of_the_same_search():
+    from rllib_ext.alphazero.config import AlphaZeroSection
+    from rllib_ext.alphazero.evaluate import search_episodes
+
+    module, _ = make_module(TINY)
+    rr, seeds = RankedReward(values=[0.6, 0.8, 1.0, 0.7]), list(range(10))
+    plain = AlphaZeroSection(eval_rollout_mix=0.5)
+    kept = AlphaZeroSection(eval_rollout_mix=0.5, eval_keep_best=True)
+    reference = search_episodes(module, plain, TINY, seeds, rr, 10)
+    played_plain, played = [], []
+    assert search_episodes(module, plain, TINY, seeds, rr, 10, played=played_plain) == reference
+    assert played_plain == reference  # without keep-best the played packing is the returned one
+    best = search_episodes(module, kept, TINY, seeds, rr, 10, played=played)
+    assert played == reference  # one keep-best search also gives the played packings
+    assert all(b["mean_reward"] >= p["mean_reward"] for b, p in zip(best, played))
+    assert best != played  # the switch changed some packing, so the two lists are told apart
