@@ -24,6 +24,7 @@ Arguments: see :class:`ReferentialConfig`. Version history: v0, first release.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Literal, Optional
 
 import numpy as np
@@ -49,8 +50,9 @@ class ReferentialConfig:
     ``kmnist`` or ``fashion`` (read from IDX files in ``data_dir``)."""
     data_dir: Optional[str] = None
     """Directory holding the IDX files of the MNIST family (plain or .gz).
-    Required unless ``dataset`` is ``digits``; relative paths are resolved
-    against the working directory."""
+    Required unless ``dataset`` is ``digits``. A relative path is resolved
+    against the working directory when the config is made, so Tune trials
+    (which run in their own directories) read the same files."""
     split: Literal["train", "validation", "test"] = "train"
     """Which split the games draw their images from."""
     split_seed: int = 0
@@ -75,6 +77,8 @@ class ReferentialConfig:
         if self.dataset != "digits":
             require(self.data_dir is not None, "data_dir", self.data_dir,
                     f"must name the directory of the IDX files for dataset {self.dataset!r}")
+        if self.data_dir is not None:
+            object.__setattr__(self, "data_dir", str(Path(self.data_dir).expanduser().resolve()))
         require(self.split_seed >= 0, "split_seed", self.split_seed, "must be >= 0")
         require(self.num_messages >= 1, "num_messages", self.num_messages, "must be >= 1")
         require(self.eval_batch_size >= 1, "eval_batch_size", self.eval_batch_size, "must be >= 1")

@@ -173,6 +173,15 @@ def test_config_requires_data_dir_for_idx_datasets():
         parallel_env(split_seed=-1)
 
 
+def test_relative_data_dir_is_fixed_when_the_config_is_made(tmp_path, monkeypatch):
+    (tmp_path / "idx").mkdir()
+    monkeypatch.chdir(tmp_path)
+    config = from_mapping(ReferentialConfig, {"dataset": "mnist", "data_dir": "idx"})
+    monkeypatch.chdir(tmp_path / "idx")  # as a Tune trial does: its own working directory
+    assert config.data_dir == str(tmp_path / "idx")
+    assert from_mapping(ReferentialConfig, {"dataset": "mnist", "data_dir": config.data_dir}) == config
+
+
 def test_env_with_missing_data_dir_names_the_path(tmp_path):
     with pytest.raises(FileNotFoundError, match=str(tmp_path / "absent")):
         parallel_env(dataset="mnist", data_dir=str(tmp_path / "absent"))

@@ -99,15 +99,17 @@ def test_evaluate_checkpoint_beside_the_scripted_baselines(trained):
     assert text.returncode == 0 and "effective_cardinality" in text.stdout and "oracle" in text.stdout
 
 
-def test_mnist_trains_from_the_shared_idx_files(tmp_path):
-    cfg = write(tmp_path, env={"dataset": "mnist", "data_dir": MNIST}, algorithm={"updates_per_iteration": 5,
-                                                                              "eval_games": 100},
-                iterations=1, name="mnist")
-    out = coopmarl("train", str(cfg), "--json")
+def test_the_shipped_mnist_preset_trains_from_the_shared_idx_files(tmp_path):
+    # the preset's data_dir is relative to the repository root, where Tune's trial runs elsewhere
+    out = coopmarl("train", "tune_configs/referential/eccles_mnist_scheduled.yaml", "--json",
+                   "--set", "training.iterations=1", "--set", "algorithm.updates_per_iteration=5",
+                   "--set", "algorithm.eval_games=100", "--set", "model.head_hidden=64",
+                   "--set", f"training.output_dir={tmp_path / 'results'}")
     assert out.returncode == 0, out.stderr[-3000:]
     summary = json.loads(out.stdout.strip().splitlines()[-1])
     state = json.loads(Path(summary["best_checkpoint"], "comm_state.json").read_text())
     assert state["dataset"]["test_file_only"] is True and state["dataset"]["image_shape"] == [28, 28]
+    assert state["dataset"]["data_dir"] == MNIST
     assert math.isfinite(rows(summary["best_trial_dir"])[0]["learners"]["listener"]["total_loss"])
 
 

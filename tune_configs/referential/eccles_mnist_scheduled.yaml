@@ -1,7 +1,8 @@
 # Referential game on MNIST with the scheduled entropy regulariser, as measured for thesis
 # Fig. 5.11 on the 2-core box (docs/results/referential.md, section "MNIST, 80 epochs:
 # scheduling the per-sample term too"). Differences from eccles_mnist.yaml:
-#   80 epochs, linear schedule with c = 40 (half the run, like our 40-epoch runs' c = 20);
+#   80 epochs, linear schedule with c = 60 (3/4 of the run; c = 40 cost about a point of
+#   accuracy: 0.949 vs the baseline's 0.957, where c = 60 gave 0.959, both with c(B) 10);
 #   schedule_entropy_target: the per-sample term's weight decays with lambda (the author's
 #   code decays only lambda, and then c(B) stayed at 14-16 after lambda = 0);
 #   heads 256 wide (the author's 1024; what the benchmark measured).
@@ -28,7 +29,7 @@ algorithm:
   listener_entropy_coeff: 0.2
   entropy_schedule: linear        # thesis eq. 5.6
   entropy_weight: 32.0
-  entropy_schedule_epochs: 40
+  entropy_schedule_epochs: 60
   schedule_entropy_target: true   # beta decays with lambda (ours)
 model:
   head_hidden: 256
