@@ -88,7 +88,7 @@ def build_warehouse_config(experiment: exp_mod.Experiment):
             num_envs_per_env_runner=training.num_envs_per_env_runner,
             rollout_fragment_length="auto",
         )
-        .multi_agent(policies=set(specs), policy_mapping_fn=policy_mapping_fn)
+        .multi_agent(policies=list(specs), policy_mapping_fn=policy_mapping_fn)  # a list: build order (and so init) must not follow str hashing
         .rl_module(rl_module_spec=MultiRLModuleSpec(rl_module_specs=specs))
         .callbacks(WarehouseMetrics)
         .debugging(seed=training.seed)

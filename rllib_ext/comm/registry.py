@@ -105,7 +105,7 @@ def build_comm_config(experiment) -> Any:
         .env_runners(num_env_runners=0, num_envs_per_env_runner=1)
         .resources(num_cpus_for_main_process=training.num_cpus_for_main_process)
         .learners(num_learners=0, learner_config_dict=algo.learner_config())
-        .multi_agent(policies=set(specs), policy_mapping_fn=agent_mapping)
+        .multi_agent(policies=list(specs), policy_mapping_fn=agent_mapping)  # a list: build order (and so init) must not follow str hashing
         .rl_module(rl_module_spec=MultiRLModuleSpec(rl_module_specs=specs))
         .training(lr=algo.lr, grad_clip=algo.grad_clip, grad_clip_by="global_norm",
                   train_batch_size_per_learner=algo.batch_size * n_pairs)
