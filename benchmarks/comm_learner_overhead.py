@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import cProfile
 import io
+import json
 import pstats
 import statistics
 import subprocess
@@ -53,8 +54,6 @@ def plain_step_seconds(n: int, hidden: int) -> float:
                str(steps), "--lr", "1e-3", "--batch", "64", "--baseline", "batch_mean", "--mean", "--lent", "0.2",
                "--ps", "1.0", "--hidden", str(hidden)]
         out = subprocess.run(cmd, capture_output=True, text=True, check=True, cwd=HERE.parent)
-        import json
-
         return json.loads(out.stdout.strip().splitlines()[-1])["wall_s"]
 
     return (run(2 * n) - run(n)) / n

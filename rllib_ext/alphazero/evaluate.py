@@ -75,7 +75,7 @@ def search_episodes(module, section: AlphaZeroSection, config: BinPackConfig, se
          np.random.default_rng(seed), on_end=on_end, rollout_mix=section.eval_rollout_mix,
          on_played=None if played is None else on_played)
     if played is not None:  # an instance finished before any move was played at its reset state
-        played.extend(played_metrics.get(i, core.metrics()) for i, core in enumerate(cores))
+        played.extend(played_metrics[i] if i in played_metrics else core.metrics() for i, core in enumerate(cores))
     return [core.metrics() for core in cores]
 
 
