@@ -150,6 +150,7 @@ class Eccles(CoopmarlParamSpace, Algorithm):
                 # thesis 5.2.2: after the first language, new heads start from the primary head
                 self._on_learner(_copy_primary_heads)
                 self.heads_copied = True
+            self.pairwise_player.core.rng = np.random.default_rng(self.eval_seed)  # the same games at every event
             matrix = self.pairwise_player.pairwise_rewards(self._modules(), greedy=True)
             self.pairwise_history.append({"episode": int(episode), "measured_at": int(self.episodes),
                                           "matrix": matrix.round(4).tolist()})

@@ -53,3 +53,28 @@ def test_tune_runs_a_schedule_grid(tmp_path):
     weights = sorted(rows(p.parent)[-1]["comm"]["entropy_weight"]
                      for p in Path(summary["experiment_dir"]).glob("*/params.json"))
     assert weights == [0.0, 32.0]
+
+
+def test_a_seed_repeats_the_carousel_run_pairwise_matrices_included(tmp_path):
+    # two processes with different string hashing; before the fixes the modules' initial
+    # weights followed the hash order and the pairwise games were drawn unseeded
+    import os
+    import subprocess
+    import sys
+
+    from tests.rllib.test_comm_training import REPO
+
+    results = []
+    for hash_seed in ("1", "2"):
+        (tmp_path / hash_seed).mkdir()
+        cfg = write(tmp_path / hash_seed, "carousel",
+                    env={"num_pairs": 3, "episodes_per_partner": 64, "eval_batch_size": 50},
+                    algorithm={"updates_per_iteration": 2, "eval_games": 50, "pairwise_games": 20},
+                    model={"multi_head": True, "head_hidden": 32}, iterations=2, name="rep")
+        out = subprocess.run([sys.executable, "-m", "rllib_ext", "train", str(cfg), "--json"], capture_output=True,
+                             text=True, timeout=600, cwd=REPO, env=dict(os.environ, PYTHONHASHSEED=hash_seed))
+        assert out.returncode == 0, out.stderr[-3000:]
+        summary = json.loads(out.stdout.strip().splitlines()[-1])
+        keep = ("train_reward", "validation_accuracy", "test_accuracy", "pairwise_reward", "pairwise_episode")
+        results.append([{k: r["comm"][k] for k in keep} for r in rows(summary["best_trial_dir"])])
+    assert len(results[0]) == 2 and results[0] == results[1]
