@@ -32,9 +32,6 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent))
 
-TUNED = {"batch_size": 64, "lr": 1e-3, "reward_baseline": "batch_mean", "loss_reduction": "mean", "ps_coeff": 1.0,
-         "listener_entropy_coeff": 0.2, "eval_games": 200}
-
 
 def rllib_step_seconds(algo, n: int) -> float:
     """Seconds per gradient step of ``algo`` (evaluation cancelled by differencing)."""
@@ -70,9 +67,9 @@ def main() -> None:
     import torch
 
     torch.set_num_threads(1)
-    from comm_referential import experiment
+    from comm_referential import experiment, tuned_overrides
 
-    algo = experiment("referential", {"dataset": "digits"}, {**TUNED, "updates_per_iteration": 10},
+    algo = experiment("referential", {"dataset": "digits"}, {**tuned_overrides(), "eval_games": 200, "updates_per_iteration": 10},
                       {"head_hidden": a.hidden}, 0).build_algo()
     algo.train()  # warm-up
     rllib, plain = [], []
