@@ -4,7 +4,9 @@
 * one driver at a time per experiment directory (an ``flock`` on :data:`LOCK_FILE`,
   released by the kernel when the driver dies, so a SIGKILLed sweep can resume);
 * ``--resume`` refuses a config that differs from the one the experiment started with,
-  naming the keys (Tune would resume the original trials and ignore the edits).
+  naming the keys (Tune would resume the original trials and ignore the edits);
+* ``--resume`` repairs a saved state that names a checkpoint ``keep_checkpoints`` already
+  deleted (a driver killed between the deletion and the next state save).
 """
 
 from __future__ import annotations
@@ -80,3 +82,117 @@ def check_resume_config(exp_dir: Path, experiment: exp_mod.Experiment) -> None:
             f"at {shown}{' ...' if len(differ) > 5 else ''}; a resumed sweep keeps its trials' original "
             f"parameters, so undo the edits (or start a new run under another training.name)"
         )
+
+
+def _checkpoint_index(path: Path) -> int:
+    return int(path.name.rpartition("_")[2])
+
+
+def _iteration_rows(trial_dir: Path) -> dict[int, dict[str, Any]]:
+    """training_iteration -> the last row result.json holds for it (a half-written last line is skipped)."""
+    rows: dict[int, dict[str, Any]] = {}
+    path = trial_dir / "result.json"
+    if path.is_file():
+        for line in path.read_text(errors="replace").splitlines():
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            if isinstance(row, dict) and "training_iteration" in row:
+                rows[int(row["training_iteration"])] = row
+    return rows
+
+
+def repair_deleted_checkpoints(exp_dir: Path) -> list[str]:
+    """Point each trial whose saved latest checkpoint is gone at the newest checkpoint still on disk.
+
+    Tune deletes checkpoints beyond ``keep_checkpoints`` as soon as a newer one is registered,
+    but writes its experiment state only every ``training.experiment_state_every_s``. A driver
+    killed in between leaves a state naming a checkpoint that no longer exists, and the resumed
+    trial fails twice with "Could not recover from checkpoint as it does not exist on storage
+    anymore". The checkpoints left in the trial directory whose iteration result.json logged are
+    registered in the order Tune wrote them (with that row, so ``keep_checkpoints`` ranks them as
+    Tune would have), the trial continues from the newest of them and its checkpoint index follows;
+    one persisted but never logged (the driver died first) is skipped and later overwritten, as
+    Tune does after any kill. A trial with no such checkpoint left starts again from iteration 1. The state file is rewritten atomically
+    (the original is kept beside it, ``.bak``). Local experiment directories only; like Tune's own
+    restore, this unpickles the experiment state: resume only directories you trust.
+
+    Returns one line per repaired trial.
+    """
+    import pickle
+
+    from ray.train._internal.session import _TrainingResult
+    from ray.tune import Checkpoint
+    from ray.tune.execution.experiment_state import _find_newest_experiment_checkpoint
+    from ray.tune.utils.serialization import TuneFunctionDecoder, TuneFunctionEncoder
+
+    state_path = _find_newest_experiment_checkpoint(str(exp_dir))
+    if state_path is None:
+        return []
+    state_file = Path(state_path)
+    data = json.loads(state_file.read_text())
+    repaired: list[str] = []
+    for entry in data.get("trial_data", []):
+        trial = json.loads(entry[0], cls=TuneFunctionDecoder, allow_cloudpickle=True)
+        meta = json.loads(entry[1], cls=TuneFunctionDecoder, allow_cloudpickle=True)
+        manager = meta.get("checkpoint_manager")
+        latest = getattr(manager, "latest_checkpoint_result", None)
+        if latest is None or getattr(latest.checkpoint.filesystem, "type_name", "local") != "local":
+            continue
+        if Path(latest.checkpoint.path).exists():
+            continue
+        trial_dir = Path(latest.checkpoint.path).parent
+        left = sorted(
+            (p for p in trial_dir.glob("checkpoint_*") if p.is_dir() and (p / "algorithm_state.pkl").is_file()),
+            key=_checkpoint_index,
+        )
+        known = {r.checkpoint.path for r in manager._checkpoint_results if Path(r.checkpoint.path).exists()}
+        manager._checkpoint_results = [r for r in manager._checkpoint_results if r.checkpoint.path in known]
+        manager._latest_checkpoint_result = None
+        rows = _iteration_rows(trial_dir)
+        usable = []
+        for path in left:
+            if str(path) in known:
+                usable.append(path)
+                continue
+            with open(path / "algorithm_state.pkl", "rb") as f:
+                iteration = int(pickle.load(f).get("training_iteration", 0))
+            if iteration not in rows:
+                # persisted by the trial but never logged by the driver: skipped, and overwritten later,
+                # as Tune does after any kill (its checkpoint index restarts from the one it continues from)
+                continue
+            manager.register_checkpoint(
+                _TrainingResult(
+                    checkpoint=Checkpoint(str(path), filesystem=latest.checkpoint.filesystem), metrics=rows[iteration]
+                )
+            )
+            usable.append(path)
+        left = [p for p in usable if p.exists()]  # registering applies keep_checkpoints
+        if left:
+            newest = max(left, key=_checkpoint_index)
+            manager._latest_checkpoint_result = next(
+                (r for r in manager._checkpoint_results if r.checkpoint.path == str(newest)),
+                manager._latest_checkpoint_result,
+            )
+            trial["storage"].current_checkpoint_index = _checkpoint_index(newest)
+            repaired.append(
+                f"{trial_dir.name}: its saved checkpoint {Path(latest.checkpoint.path).name} was deleted "
+                f"by keep_checkpoints before the state was saved; continuing from {newest.name}"
+            )
+        else:
+            manager._checkpoint_results = []
+            trial["storage"].current_checkpoint_index = -1
+            repaired.append(
+                f"{trial_dir.name}: no checkpoint of a logged iteration is left; the trial starts again from iteration 1"
+            )
+        entry[0] = json.dumps(trial, indent=2, cls=TuneFunctionEncoder)
+        entry[1] = json.dumps(meta, indent=2, cls=TuneFunctionEncoder)
+    if repaired:
+        backup = state_file.with_name(state_file.name + ".bak")
+        if not backup.exists():
+            backup.write_bytes(state_file.read_bytes())
+        tmp = state_file.with_name(state_file.name + ".tmp")
+        tmp.write_text(json.dumps(data, cls=TuneFunctionEncoder))
+        os.replace(tmp, state_file)
+    return repaired

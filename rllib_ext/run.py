@@ -367,6 +367,8 @@ def run(
         if isinstance(path, Path):
             guards.check_resume_config(path, experiment)
             lock = guards.lock_experiment(path)
+            for line in guards.repair_deleted_checkpoints(path):
+                print(f"coopmarl tune --resume: {line}", file=sys.stderr)
         else:  # remote: the lock is this machine's only (guards.lock_experiment needs a local directory)
             name = path.rstrip("/").rpartition("/")[2]
             lock = guards.lock_experiment(remote_lock_dir(path.rstrip("/").rpartition("/")[0], name))

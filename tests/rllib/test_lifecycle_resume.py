@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -43,10 +44,28 @@ def state_says_terminated(exp_dir: Path) -> int:
     return best
 
 
+def saved_latest_checkpoints(exp_dir: Path) -> dict[str, tuple[str, Path]]:
+    """Trial directory name -> (status, latest checkpoint) as Tune's newest saved experiment state records them."""
+    from ray.tune.execution.experiment_state import _find_newest_experiment_checkpoint
+    from ray.tune.utils.serialization import TuneFunctionDecoder
+
+    data = json.loads(Path(_find_newest_experiment_checkpoint(str(exp_dir))).read_text())
+    out = {}
+    for trial_json, meta_json in data["trial_data"]:
+        status = json.loads(trial_json, cls=TuneFunctionDecoder, allow_cloudpickle=True)["status"]
+        meta = json.loads(meta_json, cls=TuneFunctionDecoder, allow_cloudpickle=True)
+        latest = meta["checkpoint_manager"].latest_checkpoint_result
+        if latest is not None:
+            out[Path(latest.checkpoint.path).parent.name] = (status, Path(latest.checkpoint.path))
+    return out
+
+
 def test_sigkilled_sweep_resumes_without_rerunning_finished_trials(tmp_path):
-    # keep_checkpoints: ITERATIONS keeps every checkpoint. With fewer, Tune can delete the checkpoint its
-    # last saved experiment state names before the SIGKILL, and the resumed trial fails with "Could not
-    # recover from checkpoint as it does not exist on storage anymore" (seen once here; a known gap, issue 17).
+    """Also the race of issue 17: Tune deletes checkpoints beyond keep_checkpoints as soon as a newer one is
+    registered but saves its experiment state only every 2 s, so a driver killed in between leaves a state
+    naming a deleted checkpoint ("Could not recover from checkpoint as it does not exist on storage
+    anymore" on resume). The test makes that state every time: it keeps every checkpoint, then deletes the
+    one the saved state names for the interrupted trial; --resume must continue from one that is left."""
     raw = {
         "env": {"name": "maintenance", "config": {"topology": "star"}},
         "algorithm": {"name": "a2c", "train_batch_size": 400},
@@ -101,6 +120,14 @@ def test_sigkilled_sweep_resumes_without_rerunning_finished_trials(tmp_path):
         log.close()
     assert driver.returncode == -signal.SIGKILL
     assert len(finished_before) in (1, 2)  # killed mid-sweep: some, not all, trials had finished
+    interrupted = {
+        name: ckpt for name, (status, ckpt) in saved_latest_checkpoints(exp_dir).items() if status != "TERMINATED"
+    }
+    assert interrupted, "the saved state records no checkpoint of the interrupted trial"
+    for name, ckpt in interrupted.items():
+        # the kill point (second iteration + 2.5 s) leaves an older checkpoint to continue from
+        assert int(ckpt.name.rpartition("_")[2]) >= 1, (name, ckpt)
+        shutil.rmtree(ckpt)  # what keep_checkpoints does when a newer one is registered before the state save
 
     out = subprocess.run(
         [sys.executable, "-m", "rllib_ext", "tune", str(cfg), "--resume", "--json"],
@@ -109,6 +136,8 @@ def test_sigkilled_sweep_resumes_without_rerunning_finished_trials(tmp_path):
         timeout=400,
     )
     assert out.returncode == 0, out.stderr[-3000:]
+    for name, ckpt in interrupted.items():
+        assert f"{name}: its saved checkpoint {ckpt.name} was deleted" in out.stderr, out.stderr[-3000:]
     summary = json.loads(out.stdout.strip().splitlines()[-1])
     assert summary["trials"] == 3 and summary["failed_trials"] == 0
     assert Path(summary["experiment_dir"]) == exp_dir.resolve()
