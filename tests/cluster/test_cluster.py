@@ -3,9 +3,11 @@
 import json
 import os
 import random
+import signal
 import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -94,12 +96,12 @@ def free_base_port() -> int:
     raise RuntimeError("no free port range")
 
 
-def small_sweep(tmp_path, trials=2):
+def small_sweep(tmp_path, trials=2, iterations=2):
     raw = {
         "env": {"name": "maintenance", "config": {"topology": "star"}},
         "algorithm": {"name": "a2c", "train_batch_size": 300},
         "model": {"critic": "iac", "actor_hidden": [16, 16], "critic_hidden": [16, 16]},
-        "training": {"iterations": 2, "checkpoint_every": 1, "output_dir": str(tmp_path / "results"),
+        "training": {"iterations": iterations, "checkpoint_every": 1, "output_dir": str(tmp_path / "results"),
                      "name": "cluster"},
         "tune": {"grid": {"training.seed": list(range(trials))}},
     }
@@ -177,3 +179,83 @@ def test_real_two_node_cluster_runs_a_sweep_and_stops(tmp_path):
     for pgid in pids:  # nothing of either node's process group is left
         assert subprocess.run(["pgrep", "-g", str(pgid)], capture_output=True).returncode == 1
     assert not list((tmp_path / "cluster").glob("*.pid"))
+
+
+def trial_rows(trial_dir: Path) -> list[dict]:
+    rows = []
+    for line in (trial_dir / "result.json").read_text().splitlines() if (trial_dir / "result.json").is_file() else []:
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            break
+    return rows
+
+
+def node_processes(session: int) -> set[str]:
+    return set(subprocess.run(["pgrep", "-s", str(session)], capture_output=True, text=True).stdout.split())
+
+
+@pytest.mark.slow
+def test_a_worker_node_sigkilled_mid_sweep_is_survived_by_retrying_its_trial(tmp_path):
+    """Issue 17: a lost node ends no trial. The trial running on the second node when that node's whole
+    process group is SIGKILLed is retried (training.max_trial_failures defaults to 1) from its checkpoint
+    on the head, once the head's CPU is free, and the sweep finishes with every trial complete."""
+    env = dict(os.environ, COOPMARL_CLUSTER_DIR=str(tmp_path / "cluster"), RAY=str(Path(sys.executable).parent / "ray"))
+    base = free_base_port()
+    iterations = 8
+
+    def script(name, *args, timeout=180):
+        return subprocess.run(["bash", str(CLUSTER / name), *args], capture_output=True, text=True, env=env,
+                              timeout=timeout)
+
+    started = script("start_head.sh", "--port", str(base), "--num-cpus", "1")
+    driver = None
+    try:
+        assert started.returncode == 0, started.stdout + started.stderr
+        joined = script("join_node.sh", "--num-cpus", "1")
+        assert joined.returncode == 0, joined.stdout + joined.stderr
+        # join_node.sh starts the node with setsid: its raylet and every worker it spawns share its session
+        # (workers lead their own process groups, so the group alone is not the node)
+        node_session = int((tmp_path / "cluster" / "node-node2.pid").read_text())
+        exp_dir = tmp_path / "results" / "cluster"
+        log = tmp_path / "driver.log"
+        with open(log, "w") as out:
+            driver = subprocess.Popen([sys.executable, "-m", "rllib_ext", "tune",
+                                       str(small_sweep(tmp_path, iterations=iterations)),
+                                       "--address", f"127.0.0.1:{base}", "--json"], stdout=out, stderr=subprocess.STDOUT,
+                                      env=env)
+        # wait for a trial whose process belongs to the second node and that has written a checkpoint
+        victim, deadline = None, time.time() + 300
+        while victim is None and time.time() < deadline:
+            assert driver.poll() is None, log.read_text()[-3000:]
+            on_node = node_processes(node_session)
+            for trial in exp_dir.glob("*/params.json"):
+                rows = trial_rows(trial.parent)
+                if rows and str(rows[-1]["pid"]) in on_node and len(rows) < iterations - 2 \
+                        and list(trial.parent.glob("checkpoint_*")):
+                    victim = trial.parent
+            time.sleep(0.3)
+        assert victim is not None, "no trial ran on the second node with a checkpoint in time"
+        killed_pids = {r["pid"] for r in trial_rows(victim)}
+        for pid in node_processes(node_session):  # the node's raylet and every worker on it, without warning
+            try:
+                os.kill(int(pid), signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        driver.wait(timeout=500)
+        assert driver.returncode == 0, log.read_text()[-3000:]
+    finally:
+        if driver is not None and driver.poll() is None:
+            driver.kill()
+        stopped = script("stop.sh")
+    assert stopped.returncode == 0, stopped.stderr
+    summary = json.loads([line for line in log.read_text().splitlines() if line.startswith("{")][-1])
+    assert summary["trials"] == 2 and summary["failed_trials"] == 0
+    for trial in exp_dir.glob("*/params.json"):
+        rows = trial_rows(trial.parent)
+        assert {r["training_iteration"] for r in rows} == set(range(1, iterations + 1)), trial.parent.name
+    rows = trial_rows(victim)
+    after = [r for r in rows if r["pid"] not in killed_pids]
+    assert after, "the killed trial reported nothing after the node died"
+    # it continued from a checkpoint (not from iteration 1) in a new process on the surviving node
+    assert after[0]["iterations_since_restore"] < after[0]["training_iteration"], after[0]["training_iteration"]
