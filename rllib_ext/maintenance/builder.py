@@ -45,6 +45,9 @@ def build_config(experiment: exp_mod.Experiment):
         raise ConfigError(f"{view_key} needs a centralised critic (model.critic maac|convmaac), not iac")
     if (joint or vector) and model.use_lstm:
         raise ConfigError(f"{view_key} does not support model.use_lstm yet")
+    if model.actor == "comm" and not experiment.env.config.include_asset_id:
+        # the attention actor tells its neighbours apart by their one-hot ids (was an error inside the trial)
+        raise ConfigError("model.actor: 'comm' needs the one-hot asset id (env.config.include_asset_id: true)")
     if vector and training.fault_injection_step is not None:
         raise ConfigError("training.fault_injection_step: not supported with training.sampler: 'vector'")
     if vector and not joint and algo.name != "a2c":

@@ -557,25 +557,10 @@ def test_nan_metric_becomes_null_in_strict_json(capsys):
 
 # ------------------------------------------------------------------ artefacts and checkpoints (slow tier)
 @pytest.fixture(scope="module")
-def artefact(tmp_path_factory):
-    """A one-iteration maintenance checkpoint and its export."""
-    tmp = tmp_path_factory.mktemp("bad_artefacts")
-    cfg = write(
-        tmp,
-        "tiny.yaml",
-        yaml.safe_dump(
-            {
-                "env": {"name": "maintenance", "config": {"topology": "star"}},
-                "algorithm": {"name": "a2c", "train_batch_size": 100},
-                "model": {"actor_hidden": [16, 16], "critic_hidden": [16, 16], "gcn_hidden": 8},
-                "training": {"iterations": 1, "output_dir": str(tmp / "runs"), "name": "tiny"},
-            }
-        ),
-    )
-    res = coopmarl("train", cfg, "--json", timeout=600)
-    assert res.returncode == 0, res.stderr[-3000:]
-    checkpoint = Path(strict_json(res.stdout)["best_checkpoint"])
-    art = tmp / "art"
+def artefact(maintenance_checkpoints, tmp_path_factory):
+    """A one-iteration maintenance checkpoint (tests/conftest.maintenance_checkpoints) and its export."""
+    checkpoint = maintenance_checkpoints["fcn"]
+    art = tmp_path_factory.mktemp("bad_artefacts") / "art"
     res = coopmarl("export", checkpoint, art, "--json", timeout=300)
     assert res.returncode == 0, res.stderr[-3000:]
     return checkpoint, art

@@ -84,20 +84,29 @@ def test_a_name_that_leaves_output_dir_is_bad_input(tmp_path, name):
     assert not (tmp_path / "escape").exists() and not (tmp_path / "runs").exists()
 
 
-def test_a_grid_point_only_the_builder_rejects_fails_before_ray_starts(tmp_path):
+@pytest.mark.parametrize(
+    "sets, point, culprit",
+    [
+        (
+            ["model.critic=iac", "tune.grid={training.agent_view: [per_agent, joint]}"],
+            "'training.agent_view': 'joint'",
+            "iac",
+        ),
+        # the attention actor needs the asset ids: this one used to fail inside the trial's RLModule
+        (
+            ["env.config.include_asset_id=false", "model.critic=maac", "tune.grid={model.actor: [local, comm]}"],
+            "'model.actor': 'comm'",
+            "env.config.include_asset_id: true",
+        ),
+    ],
+    ids=["joint-view-iac", "comm-actor-without-ids"],
+)
+def test_a_grid_point_only_the_builder_rejects_fails_before_ray_starts(tmp_path, sets, point, culprit):
     cfg = _config(tmp_path, name="grid")
     start = time.perf_counter()
-    res = _cli(
-        "tune",
-        str(cfg),
-        "--set",
-        "model.critic=iac",
-        "--set",
-        "tune.grid={training.agent_view: [per_agent, joint]}",
-        timeout=120,
-    )
+    res = _cli("tune", str(cfg), *[arg for s in sets for arg in ("--set", s)], timeout=120)
     assert res.returncode == 2, res.stderr[-2000:]
-    assert "tune.grid point {'training.agent_view': 'joint'}" in res.stderr and "iac" in res.stderr
+    assert f"tune.grid point {{{point}}}" in res.stderr and culprit in res.stderr
     assert "Traceback" not in res.stderr and not (tmp_path / "runs").exists()
     assert time.perf_counter() - start < 60
 

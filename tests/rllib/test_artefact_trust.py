@@ -1,8 +1,9 @@
 """Untrusted artefacts (issue 17): hashes checked before loading, a weights-only path that runs no artefact
 code, and ``infer --json`` keeping stdout to one JSON object whatever the artefact prints.
 
-One tiny sweep trains two maintenance actors (FCN; commMAAC attention with the LSTM), one iteration
-each; every test exports from those checkpoints.
+Two maintenance actors, one iteration each: the FCN actor of the sweep the export tests share
+(tests/conftest.maintenance_checkpoints) and commMAAC attention with the LSTM; every test exports from
+those checkpoints.
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parents[2]
 MODEL = {
     "critic": "maac",
+    "actor": "comm",
+    "use_lstm": True,
     "actor_hidden": [16, 16],
     "critic_hidden": [16, 16],
     "lstm_cell_size": 8,
@@ -43,27 +46,21 @@ def coopmarl(*args, timeout=300, python_prefix: str | None = None):
 
 
 @pytest.fixture(scope="module")
-def checkpoints(tmp_path_factory):
+def checkpoints(maintenance_checkpoints, tmp_path_factory):
+    """The plain FCN actor of the shared sweep (tests/conftest.maintenance_checkpoints) and commMAAC attention
+    with the LSTM (every layer kind; it needs the asset ids, so it trains here, one iteration)."""
     tmp = tmp_path_factory.mktemp("trust")
     raw = {
         "env": {"name": "maintenance", "config": {"topology": "star"}},
         "algorithm": {"name": "a2c", "train_batch_size": 100},
+        "model": MODEL,
         "training": {"iterations": 1, "output_dir": str(tmp / "runs"), "name": "trust"},
-        # two trials: the plain FCN actor, and attention (commMAAC) with the LSTM (every layer kind)
-        "tune": {"grid": {"model": [dict(MODEL, actor="local"), dict(MODEL, actor="comm", use_lstm=True)]}},
     }
     cfg = tmp / "trust.yaml"
     cfg.write_text(yaml.safe_dump(raw))
-    out = coopmarl("tune", cfg, "--json", timeout=900)
+    out = coopmarl("train", cfg, "--json", timeout=900)
     assert out.returncode == 0, out.stderr[-3000:]
-    exp_dir = Path(json.loads(out.stdout)["experiment_dir"])
-    found = {}
-    for params in exp_dir.glob("*/params.json"):
-        model = json.loads(params.read_text())["grid"]["model"]
-        kind = model["actor"] + ("-lstm" if model.get("use_lstm") else "")
-        found[kind] = sorted(params.parent.glob("checkpoint_*"))[-1]
-    assert set(found) == {"local", "comm-lstm"}
-    return found
+    return {"local": maintenance_checkpoints["fcn"], "comm-lstm": Path(json.loads(out.stdout)["best_checkpoint"])}
 
 
 @pytest.fixture(scope="module")

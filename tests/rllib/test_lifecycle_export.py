@@ -24,36 +24,12 @@ def coopmarl(*args, timeout=600, cwd=None):
 
 
 @pytest.fixture(scope="module")
-def checkpoints(tmp_path_factory):
-    """One tiny sweep: an FCN actor and an LSTM actor, one iteration each (2 trials side by side).
+def checkpoints(maintenance_checkpoints):
+    """An FCN actor and an LSTM actor, one iteration each (tests/conftest.maintenance_checkpoints).
 
     Observations carry no asset id, so both actors can run on networks of other sizes."""
-    tmp = tmp_path_factory.mktemp("export")
-    raw = {
-        "env": {"name": "maintenance", "config": {"topology": "star", "include_asset_id": False}},
-        "algorithm": {"name": "a2c", "train_batch_size": 400},
-        "model": {
-            "critic": "convmaac",
-            "actor_hidden": [32, 32],
-            "critic_hidden": [32, 32],
-            "gcn_hidden": 16,
-            "lstm_cell_size": 16,
-            "max_seq_len": 10,
-        },
-        "training": {"iterations": 1, "checkpoint_every": 1, "output_dir": str(tmp / "results"), "name": "exp"},
-        "tune": {"grid": {"model.use_lstm": [False, True]}},
-    }
-    cfg = tmp / "exp.yaml"
-    cfg.write_text(yaml.safe_dump(raw))
-    out = coopmarl("tune", str(cfg), "--json")
-    assert out.returncode == 0, out.stderr[-3000:]
-    exp_dir = Path(json.loads(out.stdout.strip().splitlines()[-1])["experiment_dir"])
-    found = {}
-    for params in exp_dir.glob("*/params.json"):
-        lstm = json.loads(params.read_text())["grid"]["model.use_lstm"]
-        found["lstm" if lstm else "fcn"] = sorted(params.parent.glob("checkpoint_*"))[-1]
-    assert set(found) == {"fcn", "lstm"}
-    return found, tmp
+    found = {kind: maintenance_checkpoints[kind] for kind in ("fcn", "lstm")}
+    return found, maintenance_checkpoints["config"].parent
 
 
 def greedy_rollout_agreement(checkpoint, artefact, episodes=2):
