@@ -217,6 +217,22 @@ def test_instances_json_round_trip_and_file_generator(tmp_path):
     assert core.instance in insts
 
 
+def test_relative_instance_file_is_fixed_when_the_config_is_made(tmp_path, monkeypatch):
+    rng = np.random.default_rng(4)
+    insts = [guillotine_instance(rng, 10, 15, 2, 15) for _ in range(2)]
+    (tmp_path / "data").mkdir()
+    save_instances(tmp_path / "data" / "inst.json", insts, 15, 15)
+    monkeypatch.chdir(tmp_path)
+    config = from_mapping(BinPackConfig, {"generator": "file", "instance_file": "data/inst.json"})
+    assert config.instance_file == str(tmp_path / "data" / "inst.json")
+    monkeypatch.chdir(tmp_path / "data")  # as a Tune trial does: its own working directory
+    core = BinPackCore(config)
+    core.reset(seed=0)
+    assert core.instance in insts
+    # the config a trial receives (absolute by then) is the same config
+    assert from_mapping(BinPackConfig, {"generator": "file", "instance_file": config.instance_file}) == config
+
+
 def test_item_that_can_never_fit_is_an_error_naming_it(tmp_path):
     path = tmp_path / "bad.json"
     path.write_text(json.dumps({"instances": [{"heights": [3, 16], "durations": [2, 2]}]}))
