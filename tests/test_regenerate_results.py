@@ -54,3 +54,44 @@ def test_committed_transfer_artefacts_reproduce_their_raw_episodes():
         for name in ("availability", "maintenance_frequency"):
             expected = sum(r[name] for r in episodes) / 3
             assert result["metrics"][name]["mean"] == pytest.approx(expected, rel=1e-9), (target, name)
+
+
+def test_regenerate_referential_pbt_tables_from_raw_data():
+    res = subprocess.run(
+        [sys.executable, "benchmarks/referential_pbt.py", "report", "--check"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+    )
+    assert res.returncode == 0, res.stderr
+
+
+def test_the_plotted_pbt_schedules_are_what_the_trials_trained_under():
+    """The schedule drawn for a PBT trial, rebuilt from Tune's exploit log as its replay is, ends in the
+    weights its own rows report after its last restore (the piece of the schedule that trained its final
+    weights, at the right iterations). The earlier pieces were trained by its donors and are not checked."""
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    try:
+        import referential_pbt as rp
+    finally:
+        sys.path.pop(0)
+    raw = rp._load()
+    runs = rp.pbt_runs(raw)
+    assert runs, "no PBT raw data committed"
+    checked = 0
+    for run in runs:
+        trials = {t["dir"].split("_")[2]: t for t in raw[run]["trials"]}
+        for trial in trials.values():
+            lineage = rp.lineage_of(raw[run], trial)
+            final_iteration = rp.final(trial)["iteration"]
+            sched = rp.schedule(trial, lineage, final_iteration)
+            # every exploit (and every pause) restores the trial from a checkpoint: the rows after its last
+            # restore trained the final weights under the last piece of the schedule
+            rows = trial["rows"]
+            start = max(i for i, row in enumerate(rows) if row["since_restore"] == 1)
+            for row in rows[start:]:
+                it = row["iteration"]
+                assert row["entropy_weight"] == sched["lambda"][it - 1], (run, trial["dir"], it)
+                assert row["beta"] == sched["beta"][it - 1] and row["listener"] == sched["listener"][it - 1]
+                checked += 1
+    assert checked >= 20 * len(runs) * 4  # at least one perturbation interval per trial
