@@ -165,7 +165,9 @@ def test_driver_sigkilled_at_a_random_point_resumes_every_trial_without_rerunnin
 
 
 def test_a_killed_env_runner_actor_is_replaced_and_the_trial_completes(tmp_path):
-    iterations, batch = 6, 200
+    # the kill must leave iterations to run: RLlib notices a dead EnvRunner (and counts its restart) at the
+    # next sample, so a kill during the last iteration's update would end the trial with no restart seen
+    iterations, batch = 8, 200
     raw = {
         "env": {"name": "maintenance", "config": {"topology": "star"}},
         "algorithm": {"name": "a2c", "train_batch_size": batch},
@@ -185,7 +187,7 @@ def test_a_killed_env_runner_actor_is_replaced_and_the_trial_completes(tmp_path)
     driver = start("train", cfg, "--json", log=log)
     exp_dir = tmp_path / "results" / "runner"
     try:
-        kill_after = random.randint(1, iterations - 2)
+        kill_after = random.randint(1, iterations - 5)
         wait_for(
             lambda: any(len(trial_rows(p.parent)) >= kill_after for p in exp_dir.glob("*/params.json")),
             240,
@@ -197,7 +199,9 @@ def test_a_killed_env_runner_actor_is_replaced_and_the_trial_completes(tmp_path)
             lambda: session_processes(driver.pid, "ray::MultiAgentEnvRunner"), 60, driver, log, "the EnvRunner actor"
         )
         assert len(runners) == 1
+        reported = max(len(trial_rows(p.parent)) for p in exp_dir.glob("*/params.json"))
         os.kill(runners[0], signal.SIGKILL)  # the actor's process dies without warning, mid-trial
+        assert reported <= iterations - 2, f"killed after iteration {reported} of {iterations}: too late to test"
         deadline = time.time() + 300
         while driver.poll() is None and time.time() < deadline:
             time.sleep(0.5)
