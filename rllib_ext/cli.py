@@ -319,7 +319,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     _seed(args.seed)
     _output_file("--plot", args.plot)
     progress = Progress("evaluate", enabled=not args.quiet)
-    options = {"plot": args.plot} if getattr(args, "plot", None) else {}
+    options: dict[str, Any] = {"plot": args.plot} if getattr(args, "plot", None) else {}
+    if args.env:
+        options["env"] = load_experiment(args.env, []).env
     result = evaluate(args.checkpoint, args.episodes, args.seed, explore=args.explore, progress=progress, **options)
     if args.json:
         emit_json(result)
@@ -509,6 +511,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="OUT.png",
         default=None,
         help="where to write the evaluation figure (warehouse: picker similarity heatmap)",
+    )
+    p.add_argument(
+        "--env",
+        metavar="ENV_CONFIG",
+        default=None,
+        help="evaluate on this YAML's env section instead of the one the policy trained on (maintenance: "
+        "any network, for an id-free parameter-shared local actor)",
     )
     p.set_defaults(func=cmd_evaluate)
 

@@ -62,6 +62,39 @@ class ModulePolicy:
         return actions.numpy().astype(np.int64)
 
 
+NETWORK_FIELDS = ("topology", "num_assets", "dependencies", "network_edges")
+
+
+def check_runs_on(module, trained, env_config) -> None:
+    """ConfigError (naming ``--env``) unless the checkpoint's actor can act on ``env_config``'s network.
+
+    The rule of the exported artefact (:func:`rllib_ext.maintenance.deploy.transferable_module`): on
+    another network only a parameter-shared local actor that reads its own observation, trained without
+    the asset id; the attention actor's neighbour lists are the trained network's. The observation width
+    must match in every case.
+    """
+    from rllib_ext.maintenance.modules import MaintenanceActorCritic
+
+    same_network = all(getattr(trained, f) == getattr(env_config, f) for f in NETWORK_FIELDS)
+    if not same_network:
+        why = None
+        if not isinstance(module, MaintenanceActorCritic):
+            why = f"it is a {type(module).__name__} (one module over the whole network), not a per-agent actor"
+        elif getattr(module, "actor_type", "local") != "local":
+            why = f"its {module.actor_type!r} actor attends over the trained network's neighbours"
+        elif trained.include_asset_id:
+            why = "it was trained with env.config.include_asset_id: true (its observation holds a one-hot asset id)"
+        if why:
+            raise ConfigError(f"--env: the policy cannot run on another network than the one it trained on: {why}")
+    want = int(module.actor_encoder[0].in_features) if hasattr(module, "actor_encoder") else None
+    have = MaintenanceCore(env_config).obs_dim
+    if want is not None and have != want:
+        raise ConfigError(
+            f"--env: observations have {have} features, the policy expects {want} "
+            f"(check include_asset_id and the sensor settings)"
+        )
+
+
 def plot_learned_beside_heuristic(
     module,
     config,
@@ -115,15 +148,20 @@ def evaluate_maintenance(
     heuristics: tuple[str, ...] = ("corrective", "preventive"),
     plot: str | Path | None = None,
     plot_asset: int = 0,
+    env_config=None,
 ) -> dict[str, Any]:
     """Metrics of the checkpoint's policy and of the heuristics over the same ``episodes`` seeds.
 
     ``plot``: also draw the first evaluation episode of the policy beside the
     preventive heuristic (:func:`plot_learned_beside_heuristic`, asset
     ``plot_asset``) to that PNG; its path is returned as ``plot_png``.
+    ``env_config`` (``--env``): run on that network instead (:func:`check_runs_on`).
     """
     module = load_module(checkpoint)
     config = experiment.env.config
+    if env_config is not None:
+        check_runs_on(module, config, env_config)
+        config = env_config
     if plot is not None and not 0 <= plot_asset < config.num_assets:
         raise ConfigError(f"--plot-asset: {plot_asset} is not an asset (0..{config.num_assets - 1})")
     seeds = episode_seeds(seed, episodes)
@@ -139,6 +177,8 @@ def evaluate_maintenance(
         "episodes": episodes,
         "seed": seed,
         "checkpoint": str(checkpoint),
+        "num_assets": config.num_assets,
+        "trained_num_assets": experiment.env.config.num_assets,
         "metrics": summarise(per_episode),
         "baselines": {name: summarise(run_baseline(config, name, seeds)) for name in heuristics},
     }

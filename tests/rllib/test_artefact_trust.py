@@ -202,3 +202,13 @@ def test_infer_json_stdout_is_one_object_whatever_the_program_prints(artefacts, 
     assert "the artefact prints on stdout" in res.stderr  # it ran and printed ...
     lines = res.stdout.splitlines()
     assert len(lines) == 1 and json.loads(lines[0])["metrics"]  # ... but not on stdout
+
+
+def test_evaluate_refuses_an_attention_actor_on_another_network(checkpoints, tmp_path):
+    """``coopmarl evaluate --env`` (issue 19): commMAAC's neighbour lists are the trained network's."""
+    other = tmp_path / "complete.yaml"
+    other.write_text(yaml.safe_dump({"env": {"name": "maintenance", "config": {"topology": "complete"}}}))
+    res = coopmarl("evaluate", checkpoints["comm-lstm"], "--env", other, "--episodes", "1", "--json")
+    assert res.returncode == 2, res.stderr[-2000:]
+    assert "--env: the policy cannot run on another network" in res.stderr and "'comm' actor" in res.stderr
+    assert "Traceback" not in res.stderr and res.stdout.strip() == ""

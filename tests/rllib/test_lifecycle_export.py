@@ -232,6 +232,44 @@ def test_cli_export_then_infer_without_ray_matches_evaluate(checkpoints, tmp_pat
         assert inferred["metrics"][name]["mean"] == pytest.approx(evaluated[name]["mean"], abs=1e-9)
 
 
+def test_evaluate_runs_an_id_free_checkpoint_on_another_network_as_its_export_does(checkpoints, tmp_path):
+    """``coopmarl evaluate CHECKPOINT --env`` (issue 19): the RLModule on a 30-asset tree, the same greedy
+    episodes as the exported artefact on it; an env whose observations do not fit is exit 2 naming --env."""
+    found, _ = checkpoints
+    tree = tmp_path / "tree.yaml"
+    tree.write_text(
+        yaml.safe_dump(
+            {
+                "env": {
+                    "name": "maintenance",
+                    "config": {"topology": "tree", "num_assets": 30, "crew_limit": 7, "include_asset_id": False},
+                }
+            }
+        )
+    )
+    ev = coopmarl("evaluate", str(found["lstm"]), "--env", str(tree), "--episodes", "2", "--json", "--quiet")
+    assert ev.returncode == 0, ev.stderr[-3000:]
+    evaluated = json.loads(ev.stdout)
+    assert evaluated["num_assets"] == 30 and evaluated["trained_num_assets"] == 9
+    # the heuristics beside it ran on the tree too: its preventive schedule is not star-9's
+    star = coopmarl("evaluate", str(found["lstm"]), "--episodes", "2", "--json", "--quiet")
+    assert star.returncode == 0, star.stderr[-3000:]
+    prev = "preventive"
+    assert evaluated["baselines"][prev] != json.loads(star.stdout)["baselines"][prev]
+    art = tmp_path / "art"
+    assert coopmarl("export", str(found["lstm"]), str(art)).returncode == 0
+    res = coopmarl("infer", str(art), "--env", str(tree), "--episodes", "2", "--json", "--quiet")
+    assert res.returncode == 0, res.stderr[-3000:]
+    inferred = json.loads(res.stdout)["metrics"]
+    for name in ("availability", "maintenance_frequency", "episode_return"):
+        assert inferred[name]["mean"] == pytest.approx(evaluated["metrics"][name]["mean"], abs=1e-9)
+    with_ids = tmp_path / "ids.yaml"  # one-hot asset ids make the observation wider than the trained one
+    with_ids.write_text(tree.read_text().replace("include_asset_id: false", "include_asset_id: true"))
+    bad = coopmarl("evaluate", str(found["fcn"]), "--env", str(with_ids), "--episodes", "1", "--json")
+    assert bad.returncode == 2 and "--env: observations have 39 features" in bad.stderr, bad.stderr[-2000:]
+    assert "Traceback" not in bad.stderr and bad.stdout.strip() == ""
+
+
 def test_bad_checkpoints_and_artefacts_exit_2(checkpoints, tmp_path):
     found, _ = checkpoints
     # missing
