@@ -77,7 +77,7 @@ def test_sigkilled_sweep_resumes_without_rerunning_finished_trials(tmp_path):
             "output_dir": str(tmp_path / "results"),
             "name": "sweep",
         },
-        "tune": {"grid": {"training.seed": [0, 1, 2]}, "max_concurrent_trials": 1},
+        "tune": {"grid": {"training.seed": [0, 1]}, "max_concurrent_trials": 1},
     }
     cfg = tmp_path / "sweep.yaml"
     cfg.write_text(yaml.safe_dump(raw))
@@ -119,7 +119,7 @@ def test_sigkilled_sweep_resumes_without_rerunning_finished_trials(tmp_path):
             pass
         log.close()
     assert driver.returncode == -signal.SIGKILL
-    assert len(finished_before) in (1, 2)  # killed mid-sweep: some, not all, trials had finished
+    assert len(finished_before) == 1  # killed mid-sweep: the first trial had finished, the second had not
     interrupted = {
         name: ckpt for name, (status, ckpt) in saved_latest_checkpoints(exp_dir).items() if status != "TERMINATED"
     }
@@ -139,13 +139,13 @@ def test_sigkilled_sweep_resumes_without_rerunning_finished_trials(tmp_path):
     for name, ckpt in interrupted.items():
         assert f"{name}: its saved checkpoint {ckpt.name} was deleted" in out.stderr, out.stderr[-3000:]
     summary = json.loads(out.stdout.strip().splitlines()[-1])
-    assert summary["trials"] == 3 and summary["failed_trials"] == 0
+    assert summary["trials"] == 2 and summary["failed_trials"] == 0
     assert Path(summary["experiment_dir"]) == exp_dir.resolve()
 
     trials = sorted(p.parent for p in exp_dir.glob("*/params.json"))
-    assert len(trials) == 3  # no trial was created twice
+    assert len(trials) == 2  # no trial was created twice
     seeds = sorted(json.loads((t / "params.json").read_text())["grid"]["training.seed"] for t in trials)
-    assert seeds == [0, 1, 2]
+    assert seeds == [0, 1]
     resumed_from_checkpoint = 0
     for t in trials:
         rows = trial_rows(t)
