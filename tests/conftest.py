@@ -1,6 +1,7 @@
 """Shared pytest fixtures for coopmarl."""
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -9,6 +10,11 @@ import pytest
 import yaml
 
 REPO = Path(__file__).resolve().parents[1]
+
+# One torch thread in the test process and the CLI drivers it starts, as Ray gives every trial (one CPU,
+# OMP_NUM_THREADS=1): in-process trainings otherwise take a thread per core, which on 2 cores shared with
+# Ray's processes made an AlphaZero self-play iteration 13x slower (tests/rllib/test_alphazero_runners.py).
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 #: The actors of :func:`maintenance_checkpoints`, by label: the model section each trial trains.
 MAINTENANCE_ACTORS = {

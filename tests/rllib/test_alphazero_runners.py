@@ -9,10 +9,17 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def ray_session():
     import ray
+    import torch
 
+    # With num_env_runners: 0 the self-play runner and the learner run in this process, which (unlike a
+    # Ray trial, given OMP_NUM_THREADS=1 for its one CPU) would use a torch thread per core: on a busy
+    # 2-core machine that made 3 iterations 13x slower (39 s against 3 s, measured here).
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield
     ray.shutdown()
+    torch.set_num_threads(threads)
 
 
 def tiny_experiment(num_env_runners, overrides=()):
