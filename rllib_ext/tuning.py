@@ -412,7 +412,7 @@ def pbt_replay_scheduler(experiment: exp_mod.Experiment, source: Path, exp_dir: 
     name, no sweep). Tune starts the one trial with the first config of the chain that led to
     the trial's weights and switches config (checkpoint, restore) at each logged step.
     """
-    from ray.tune.schedulers import PopulationBasedTrainingReplay
+    from ray.tune.schedulers import PopulationBasedTrainingReplay, TrialScheduler
 
     raw = replay_raw(experiment)
     rows = read_policy(source)
@@ -421,7 +421,27 @@ def pbt_replay_scheduler(experiment: exp_mod.Experiment, source: Path, exp_dir: 
             row[i] = {"coopmarl_experiment": raw, "grid": row[i]["grid"]}
     target = Path(exp_dir) / REPLAY_POLICY_FILE
     target.write_text("".join(json.dumps(row) + "\n" for row in rows))
-    return PopulationBasedTrainingReplay(str(target))
+
+    class Replay(PopulationBasedTrainingReplay):
+        """Tune's replay, without the stop its own config switch leaves behind (Ray 2.60).
+
+        At a switch the replay saves the trial and pauses it while that save is still pending, so
+        the controller caches a STOP for the trial; the replay resolves the save itself, so nothing
+        clears it, and the trial's next periodic checkpoint executes the STOP: a replay ended at the
+        first ``training.checkpoint_every`` multiple after its first switch (seen: iteration 50 of
+        200). The cached decision is dropped right after a switch.
+        """
+
+        def on_trial_result(self, tune_controller, trial, result):
+            switches = self._num_perturbations
+            decision = super().on_trial_result(tune_controller, trial, result)
+            if self._num_perturbations != switches:
+                cached = getattr(tune_controller, "_cached_trial_decisions", {})
+                if cached.get(trial.trial_id) == TrialScheduler.STOP:
+                    del cached[trial.trial_id]
+            return decision
+
+    return Replay(str(target))
 
 
 def schedule(source: Path) -> tuple[dict[str, Any], list[tuple[int, dict[str, Any]]]]:

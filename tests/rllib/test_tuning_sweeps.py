@@ -205,6 +205,33 @@ def test_replay_follows_the_pbt_schedule_and_reaches_the_metric_within_seed_nois
     assert abs(replayed - original) <= 3 * sigma, (original, replayed, sigma)
 
 
+def test_a_replay_checkpointing_after_a_switch_runs_to_the_end(pbt, tmp_path):
+    """Tune 2.60's replay left a STOP cached at its first config switch, which the trial's next periodic
+    checkpoint executed: the replay ended there (iteration 50 of 200 in docs/results/referential_pbt.md).
+    Here every iteration checkpoints and the replay runs past the schedule's last switch."""
+    exp_dir = Path(pbt["experiment_dir"])
+    target = perturbed_trials(exp_dir)[0]
+    _, changes = tuning.schedule(tuning.policy_file(exp_dir, target.trial_id))
+    last = ITERATIONS + 2
+    assert changes and changes[-1][0] < last - 1
+    out = coopmarl(
+        "replay",
+        str(exp_dir),
+        "--trial",
+        target.trial_id,
+        "--out",
+        str(tmp_path),
+        "--json",
+        "--set",
+        "training.checkpoint_every=1",
+        "--set",
+        f"training.iterations={last}",
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    (trial,) = load_trials(Path(json.loads(out.stdout.strip().splitlines()[-1])["experiment_dir"]))
+    assert [r["training_iteration"] for r in trial.rows] == list(range(1, last + 1))
+
+
 def test_replay_best_picks_pbt_replay_only_for_a_perturbed_trial(pbt, tmp_path):
     exp_dir = Path(pbt["experiment_dir"])
     perturbed = {t.trial_id for t in perturbed_trials(exp_dir)}

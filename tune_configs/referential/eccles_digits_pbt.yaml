@@ -1,5 +1,5 @@
 # Population-based training of the Eccles entropy terms on the 8x8 digits (thesis 5.3,
-# Fig. 5.11 hand-designs this schedule): a population of 4 seeds, |M| = 20; every 10 epochs
+# Fig. 5.11 hand-designs this schedule): a population of 4 seeds, |M| = 20; every 20 epochs
 # the bottom quarter by validation accuracy (never test) copies a top-quarter trial's
 # speaker and listener (weights and Adam state) and continues with its entropy weights,
 # mutated. The schedule PBT found is in results/eccles_digits_pbt/pbt_policy_*.txt;
@@ -14,7 +14,7 @@ tune:
     training.seed: [0, 1, 2, 3]
   scheduler:
     name: pbt
-    perturbation_interval: 10
+    perturbation_interval: 20
     quantile: 0.25
     mutations:
       algorithm.entropy_weight: {loguniform: [4.0, 64.0]}          # lambda, the batch-marginal entropy term
