@@ -28,6 +28,8 @@ import sys
 import time
 from pathlib import Path
 
+from results_page import rewrite_between
+
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "docs" / "results" / "maintenance_transfer"
 RAW = DATA / "raw.json"
@@ -304,17 +306,8 @@ def table(raw: dict) -> str:
 
 def report(check: bool) -> int:
     raw = json.loads(RAW.read_text())
-    text = DOC.read_text()
-    head, _, rest = text.partition(BEGIN)
-    _, _, tail = rest.partition(END)
-    new = f"{head}{BEGIN}\n{table(raw)}{validation_table(raw)}{END}{tail}"
-    if check:
-        if new != text:
-            print(f"{DOC} disagrees with {RAW}: run benchmarks/maintenance_transfer.py report", file=sys.stderr)
-            return 1
-        return 0
-    DOC.write_text(new)
-    return 0
+    body = f"{table(raw)}{validation_table(raw)}"
+    return rewrite_between(DOC, BEGIN, END, body, check, "run benchmarks/maintenance_transfer.py report")
 
 
 def main() -> int:

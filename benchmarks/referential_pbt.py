@@ -35,6 +35,8 @@ import sys
 import time
 from pathlib import Path
 
+from results_page import rewrite_between
+
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "docs" / "results" / "referential_pbt"
 DOC = ROOT / "docs" / "results" / "referential_pbt.md"
@@ -246,7 +248,7 @@ def mean_sd(values: list[float]) -> tuple[float, float]:
 
 def best(trials: list[dict]) -> dict:
     """Tune's best trial: the highest last validation accuracy (ties: the first by directory name)."""
-    return max(trials, key=lambda t: (final(t)["validation_accuracy"], [-ord(c) for c in t["dir"]]))
+    return max(sorted(trials, key=lambda t: t["dir"]), key=lambda t: final(t)["validation_accuracy"])
 
 
 def groups(raw: dict[str, dict]) -> dict[str, list[dict]]:
@@ -491,18 +493,10 @@ def tables(raw: dict[str, dict]) -> str:
 
 def report(check: bool) -> int:
     raw = _load()
-    text = DOC.read_text()
-    head, _, rest = text.partition(BEGIN)
-    _, _, tail = rest.partition(END)
-    new = f"{head}{BEGIN}\n{tables(raw)}{END}{tail}"
-    if check:
-        if new != text:
-            print(f"{DOC} disagrees with {DATA}: run benchmarks/referential_pbt.py report", file=sys.stderr)
-            return 1
-        return 0
-    DOC.write_text(new)
-    figure(raw, FIGURE)
-    return 0
+    rc = rewrite_between(DOC, BEGIN, END, tables(raw), check, "run benchmarks/referential_pbt.py report")
+    if not check:
+        figure(raw, FIGURE)
+    return rc
 
 
 def main() -> int:

@@ -17,24 +17,8 @@ REPO = Path(__file__).resolve().parents[1]
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 #: The actors of :func:`maintenance_checkpoints`, by label: the model section each trial trains.
-MAINTENANCE_ACTORS = {
-    "fcn": {
-        "critic": "convmaac",
-        "actor_hidden": [32, 32],
-        "critic_hidden": [32, 32],
-        "gcn_hidden": 16,
-        "use_lstm": False,
-    },
-    "lstm": {
-        "critic": "convmaac",
-        "actor_hidden": [32, 32],
-        "critic_hidden": [32, 32],
-        "gcn_hidden": 16,
-        "use_lstm": True,
-        "lstm_cell_size": 16,
-        "max_seq_len": 10,
-    },
-}
+_FCN = {"critic": "convmaac", "actor_hidden": [32, 32], "critic_hidden": [32, 32], "gcn_hidden": 16, "use_lstm": False}
+MAINTENANCE_ACTORS = {"fcn": _FCN, "lstm": {**_FCN, "use_lstm": True, "lstm_cell_size": 16, "max_seq_len": 10}}
 
 
 @pytest.fixture

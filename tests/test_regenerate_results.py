@@ -9,21 +9,18 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 
-def test_regenerate_vector_sampling_tables_from_raw_data():
-    res = subprocess.run(
-        [sys.executable, "scripts/vector_sampling_report.py", "--check"], cwd=REPO, capture_output=True, text=True
-    )
+def check_page(script: str, *args: str) -> None:
+    """``script ... --check`` exits 0: its page agrees with the raw data committed beside it."""
+    res = subprocess.run([sys.executable, script, *args, "--check"], cwd=REPO, capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
+
+
+def test_regenerate_vector_sampling_tables_from_raw_data():
+    check_page("scripts/vector_sampling_report.py")
 
 
 def test_regenerate_maintenance_transfer_table_from_raw_data():
-    res = subprocess.run(
-        [sys.executable, "benchmarks/maintenance_transfer.py", "report", "--check"],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-    )
-    assert res.returncode == 0, res.stderr
+    check_page("benchmarks/maintenance_transfer.py", "report")
 
 
 def test_committed_transfer_artefacts_reproduce_their_raw_episodes():
@@ -57,13 +54,7 @@ def test_committed_transfer_artefacts_reproduce_their_raw_episodes():
 
 
 def test_regenerate_referential_pbt_tables_from_raw_data():
-    res = subprocess.run(
-        [sys.executable, "benchmarks/referential_pbt.py", "report", "--check"],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-    )
-    assert res.returncode == 0, res.stderr
+    check_page("benchmarks/referential_pbt.py", "report")
 
 
 def test_the_plotted_pbt_schedules_are_what_the_trials_trained_under():

@@ -1,0 +1,26 @@
+"""The generated part of a results page: the text between two markers, rewritten from raw data.
+
+Used by the ``report [--check]`` commands of the benchmark scripts (``python benchmarks/X.py`` puts
+this directory on ``sys.path``).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+
+def rewrite_between(doc: Path, begin: str, end: str, body: str, check: bool, hint: str) -> int:
+    """Put ``body`` between ``begin`` and ``end`` in ``doc``; with ``check``, only compare (exit status 1 and
+    ``hint`` on stderr when the page disagrees). Returns the exit status."""
+    text = doc.read_text()
+    head, _, rest = text.partition(begin)
+    _, _, tail = rest.partition(end)
+    new = f"{head}{begin}\n{body}{end}{tail}"
+    if check:
+        if new != text:
+            print(f"{doc} disagrees with its raw data: {hint}", file=sys.stderr)
+            return 1
+        return 0
+    doc.write_text(new)
+    return 0
