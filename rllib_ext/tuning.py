@@ -231,7 +231,7 @@ def build_scheduler(experiment: exp_mod.Experiment, exp_dir: Path | None = None)
             brackets=s.brackets,
         )
     if s.name == "pbt":
-        return PopulationBasedTraining(
+        return _logging_checkpoint_step(PopulationBasedTraining)(
             **common,
             perturbation_interval=s.perturbation_interval,
             burn_in_period=s.burn_in_period,
@@ -244,7 +244,7 @@ def build_scheduler(experiment: exp_mod.Experiment, exp_dir: Path | None = None)
     if s.name == "pb2":
         from ray.tune.schedulers.pb2 import PB2
 
-        return PB2(
+        return _logging_checkpoint_step(PB2)(
             **common,
             perturbation_interval=s.perturbation_interval,
             hyperparam_bounds={"grid": {k: [float(d.args[0]), float(d.args[1])] for k, d in s.mutations.items()}},
@@ -257,6 +257,42 @@ def build_scheduler(experiment: exp_mod.Experiment, exp_dir: Path | None = None)
             raise ValueError("a pbt_replay scheduler needs the replay's experiment directory")
         return pbt_replay_scheduler(experiment, Path(s.policy_file), exp_dir)
     return FIFOScheduler()
+
+
+def _logging_checkpoint_step(scheduler_class):
+    """``scheduler_class`` (PBT or PB2) whose policy log names the iteration the donor's weights are from.
+
+    Tune 2.60 logs the donor's latest reported iteration as the step of an exploit, but hands over
+    the checkpoint PBT saved at the donor's last perturbation; in an asynchronous population the
+    donor has often trained on since (seen: logged 94, weights from 80, so the recipient went on
+    from 81). Tune's replay switches config at the logged step, so it trained 14 iterations too
+    many with the donor's old config. Here the step logged is the checkpointed result's.
+    """
+    from ray.tune.result import TRAINING_ITERATION
+    from ray.tune.utils.util import SafeFallbackEncoder
+
+    class LoggingCheckpointStep(scheduler_class):
+        def _log_config_on_step(self, trial_state, new_state, trial, trial_to_clone, new_config):
+            donor_result = new_state.last_result or trial_to_clone.last_result
+            row = [
+                trial_state.orig_tag,
+                new_state.orig_tag,
+                trial.last_result.get(TRAINING_ITERATION, 0),
+                donor_result.get(TRAINING_ITERATION, 0),
+                trial_to_clone.config,
+                new_config,
+            ]
+            line = json.dumps(row, cls=SafeFallbackEncoder) + "\n"
+            exp_dir = Path(trial.local_experiment_path)
+            with open(exp_dir / "pbt_global.txt", "a") as f:
+                f.write(line)
+            # the recipient's chain: the donor's chain (it now holds the donor's weights), then this exploit
+            donor_log = Path(trial_to_clone.local_experiment_path, f"pbt_policy_{trial_to_clone.trial_id}.txt")
+            chain = donor_log.read_text() if donor_log.is_file() else ""
+            Path(exp_dir, f"pbt_policy_{trial.trial_id}.txt").write_text(chain + line)
+
+    LoggingCheckpointStep.__name__ = LoggingCheckpointStep.__qualname__ = scheduler_class.__name__
+    return LoggingCheckpointStep
 
 
 class KeepExperiment:

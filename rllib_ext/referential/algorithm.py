@@ -18,8 +18,10 @@ own counter, so nothing can drift. At episode 0, at every partner switch and
 at the end of the schedule the pairwise reward matrix of all speaker x
 listener pairings is measured (thesis Fig. 5.6); with ``head_init: copy``
 the non-primary heads are initialised from the primary head at the first
-switch (thesis 5.2.2). The counter, the switch history and the matrices
-are saved with every checkpoint (``comm_state.json``).
+switch (thesis 5.2.2). The counter, the switch history, the matrices and
+the two random streams (the games drawn, the messages and answers sampled)
+are saved with every checkpoint (``comm_state.json``), so a restored trial
+trains exactly as the uninterrupted one would.
 
 A local EnvRunner is still built (RLlib needs one for the spaces); its
 modules are synced once per iteration, so an RLlib rollout of the env with
@@ -105,7 +107,11 @@ class Eccles(CoopmarlParamSpace, Algorithm):
         self.train_size = len(train_split)
         core = ReferentialCore(_with_split(cfg, "train"), num_games=b * self.num_pairs, data=train_split)
         core.reset(seed)  # seeds the game stream; every later reset continues it
-        self.player = GamePlayer(core, self.speakers, self.listeners, self.partner_ids)
+        # The sampled messages and answers have their own generator, saved with each checkpoint
+        # beside the game stream: a restored trial (Tune's pause and resume, PBT's exploit, a
+        # replay's config switch) then trains on exactly what the uninterrupted one would have.
+        self.sampler = torch.Generator().manual_seed(seed)
+        self.player = GamePlayer(core, self.speakers, self.listeners, self.partner_ids, self.sampler)
         self.eval_players = {}
         for split in SPLITS:
             data, _ = load_split(_with_split(cfg, split))
@@ -243,6 +249,7 @@ class Eccles(CoopmarlParamSpace, Algorithm):
             "next_event": self.next_event,
             "pairwise_history": self.pairwise_history,
             "game_rng": self.player.core.rng.bit_generator.state,
+            "sampler_rng": self.sampler.get_state().tolist(),
             "dataset": self.dataset_metadata,
         }
         Path(checkpoint_dir, STATE_FILE).write_text(json.dumps(state, default=_jsonable))
@@ -257,6 +264,8 @@ class Eccles(CoopmarlParamSpace, Algorithm):
             self.heads_copied, self.next_event = bool(state["heads_copied"]), int(state["next_event"])
             self.pairwise_history = list(state["pairwise_history"])
             self.player.core.rng.bit_generator.state = state["game_rng"]
+            if "sampler_rng" in state:  # absent from checkpoints written before it was saved
+                self.sampler.set_state(torch.tensor(state["sampler_rng"], dtype=torch.uint8))
 
 
 def _jsonable(x):

@@ -40,7 +40,14 @@ class PlayedBatch:
 class GamePlayer:
     """Plays rounds of games on ``core`` with the modules named ``speakers[i]`` / ``listeners[j]``."""
 
-    def __init__(self, core: ReferentialCore, speakers: list[str], listeners: list[str], partner_ids: bool):
+    def __init__(
+        self,
+        core: ReferentialCore,
+        speakers: list[str],
+        listeners: list[str],
+        partner_ids: bool,
+        generator: torch.Generator | None = None,
+    ):
         if core.num_games % len(speakers):
             raise ValueError(f"num_games {core.num_games} is not a multiple of {len(speakers)} speakers")
         self.core = core
@@ -48,6 +55,9 @@ class GamePlayer:
         self.n = len(speakers)
         self.per_pair = core.num_games // self.n
         self.partner_ids = partner_ids
+        #: draws the sampled messages and answers (None: torch's global generator); a trainer
+        #: that owns one can save and restore it, so a restored run samples what it would have.
+        self.generator = generator
 
     def _act(self, module, obs: dict, greedy: bool) -> np.ndarray:
         batch = {Columns.OBS: {k: torch.from_numpy(v) for k, v in obs.items()}}
@@ -55,7 +65,8 @@ class GamePlayer:
             logits = module.forward_inference(batch)[Columns.ACTION_DIST_INPUTS]
         if greedy:
             return logits.argmax(-1).numpy()
-        return torch.distributions.Categorical(logits=logits).sample().numpy()
+        probs = torch.softmax(logits, -1)  # what Categorical(logits=...).sample() draws from
+        return torch.multinomial(probs, 1, True, generator=self.generator).squeeze(-1).numpy()
 
     def play(self, modules, pairing: np.ndarray | None = None, greedy: bool = False) -> PlayedBatch:
         """Reset the core (continuing its random stream) and play one round of every game."""

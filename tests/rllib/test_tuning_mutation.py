@@ -162,3 +162,34 @@ def test_eccles_restore_keeps_donor_state_with_the_new_lr_lambda_beta_and_target
     finally:
         donor.stop()
         exploiter.stop()
+
+
+def test_an_eccles_trial_restored_mid_run_trains_exactly_as_the_uninterrupted_one(tmp_path):
+    """Tune pauses and resumes trials (PBT, a population larger than the CPUs), PBT restores donors
+    and a replay restores at each config switch: every restore must continue the games and the
+    sampled messages and answers where the checkpoint left them, or the replay trains on other
+    samples and cannot reproduce its trial. Same process, so both runs share torch's global RNG:
+    only a stream the checkpoint carries can make the two agree."""
+    raw = REFERENTIAL
+    grid = {"algorithm.entropy_weight": 16.0}
+    algo_class = tr.algorithm_class(validate(raw))
+    uninterrupted = algo_class(config=param_space(raw, grid))
+    restored = None
+    try:
+        uninterrupted.train()
+        saved = uninterrupted.save(str(tmp_path / "after_1"))
+        torch.rand(7)  # the global generator moves on, as it does in another process
+        expected = [uninterrupted.train() for _ in range(2)]
+        expected_weights = weights(learner_of(uninterrupted))
+
+        restored = algo_class(config=param_space(raw, grid))
+        restored.restore(saved)
+        got = [restored.train() for _ in range(2)]
+        assert_same(weights(learner_of(restored)), expected_weights)
+        keys = ("train_reward", "validation_accuracy", "episodes")
+        assert [[r["comm"][k] for k in keys] for r in got] == [[r["comm"][k] for k in keys] for r in expected]
+        assert [r["training_iteration"] for r in got] == [2, 3]
+    finally:
+        uninterrupted.stop()
+        if restored is not None:
+            restored.stop()

@@ -242,3 +242,86 @@ def test_replay_best_picks_pbt_replay_only_for_a_perturbed_trial(pbt, tmp_path):
         assert experiment.sections["training"].seed == t.resolved_raw()["training"]["seed"]
     best, _ = replay_experiment(exp_dir, "best", out_dir=tmp_path)
     assert best.trial_id in {t.trial_id for t in load_trials(exp_dir)}
+
+
+# --------------------------------------------------------------- referential: an exact replay
+ECCLES_PBT = str(REPO / "tune_configs" / "referential" / "eccles_digits_pbt.yaml")
+REF_ITERATIONS = 6
+REF_METRICS = ("train_reward", "validation_accuracy", "test_accuracy", "effective_cardinality")
+
+
+@pytest.fixture(scope="module")
+def referential_pbt(tmp_path_factory):
+    """The shipped Eccles PBT config, tiny: a population of 4 on 2 CPUs (trials pause and resume), a
+    perturbation every 2 iterations, the bottom half exploits the top half (so some trial is exploited
+    whatever order the trials report in). A donor often trains on past the checkpoint it hands over."""
+    out_dir = tmp_path_factory.mktemp("referential_pbt")
+    out = coopmarl(
+        "tune",
+        ECCLES_PBT,
+        "--json",
+        "--set",
+        f"training.iterations={REF_ITERATIONS}",
+        "--set",
+        "algorithm.updates_per_iteration=3",
+        "--set",
+        "algorithm.eval_games=100",
+        "--set",
+        "model.head_hidden=16",
+        "--set",
+        f"training.output_dir={out_dir}",
+        "--set",
+        "training.name=ref_pbt",
+        "--set",
+        "tune.scheduler.perturbation_interval=2",
+        "--set",
+        "tune.scheduler.quantile=0.5",
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    return Path(json.loads(out.stdout.strip().splitlines()[-1])["experiment_dir"])
+
+
+def _exploits(exp_dir):
+    """(recipient trial id, logged recipient iteration, logged donor iteration) of every exploit, in order."""
+    by_index = {t.path.name.split("_")[3]: t for t in load_trials(exp_dir)}  # Eccles_<id>_<index>_<tag>
+    rows_ = [json.loads(line) for line in Path(exp_dir, "pbt_global.txt").read_text().splitlines()]
+    return [(by_index[r[0].split("_")[0]], r[2], r[3]) for r in rows_]
+
+
+def test_the_pbt_log_names_the_iteration_the_donors_weights_are_from(referential_pbt):
+    """After each exploit the recipient's next result is the donor's checkpointed iteration + 1
+    (Tune restores the iteration count with the weights); the log's donor step must be that one."""
+    exploits = _exploits(referential_pbt)
+    assert exploits, "no trial was exploited: the test checks nothing"
+    cursor: dict[str, int] = {}
+    checked = 0
+    for recipient, at, donor_step in exploits:
+        its = [r["training_iteration"] for r in recipient.rows]
+        i = cursor.get(recipient.trial_id, 0)
+        i = its.index(at + 1, i)  # the result at which the recipient was exploited
+        cursor[recipient.trial_id] = i + 1
+        if i + 1 < len(its):
+            assert its[i + 1] == donor_step + 1, (recipient.trial_id, at, donor_step, its)
+            checked += 1
+    assert checked
+
+
+def test_a_replay_of_a_referential_pbt_trial_reproduces_it_exactly(referential_pbt, tmp_path):
+    """Every restore (pause and resume, exploit, the replay's switches) continues the games and the
+    sampled messages where they were, and the replay switches at the donors' checkpointed
+    iterations: the replay then trains what the trial's lineage trained, to the last bit."""
+    targets = perturbed_trials(referential_pbt)
+    assert targets
+    target = max(targets, key=lambda t: len(tuning.schedule(tuning.policy_file(referential_pbt, t.trial_id))[1]))
+    _, changes = tuning.schedule(tuning.policy_file(referential_pbt, target.trial_id))
+    out = coopmarl("replay", str(referential_pbt), "--trial", target.trial_id, "--out", str(tmp_path), "--json")
+    assert out.returncode == 0, out.stderr[-3000:]
+    (trial,) = load_trials(Path(json.loads(out.stdout.strip().splitlines()[-1])["experiment_dir"]))
+    assert [r["training_iteration"] for r in trial.rows] == list(range(1, REF_ITERATIONS + 1))
+    original = {r["training_iteration"]: r for r in target.rows}  # the last lineage of each iteration
+    last_switch = changes[-1][0]
+    assert last_switch < REF_ITERATIONS
+    for r in trial.rows:
+        if r["training_iteration"] > last_switch:
+            o = original[r["training_iteration"]]
+            assert [r["comm"][k] for k in REF_METRICS] == [o["comm"][k] for k in REF_METRICS], r["training_iteration"]
