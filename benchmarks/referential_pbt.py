@@ -56,6 +56,11 @@ SWEEPS: dict[str, tuple[str, list[str]]] = {
         for k in range(3)
     },
 }
+# pbt0's command again, after restores became exact and the PBT log's switch steps correct
+# (rllib_ext/referential/algorithm.py, rllib_ext/tuning.py): its best trial is replayed as
+# ``replay_exact``. Not pooled with pbt0-pbt2 (the same seeds as pbt0, other code).
+EXACT = "pbt0_exact"
+SWEEPS[EXACT] = SWEEPS["pbt0"]
 REPLAYED = "pbt0"
 SCHEDULE_FORMATS = (("lambda", ".1f"), ("beta", ".2f"), ("listener", ".3f"))
 COMM_KEYS = (
@@ -106,6 +111,14 @@ def run(work: Path) -> int:
         if rc != 0:
             return rc
         (work / "replay.done").touch()
+    if not (work / "replay_exact.done").exists():
+        rc, took = _coopmarl(
+            "replay", str(work / "res" / EXACT), "--trial", "best", "--out", str(work / "replay_exact"), "--json"
+        )
+        _log(work, "replay_exact", rc, took)
+        if rc != 0:
+            return rc
+        (work / "replay_exact.done").touch()
     return 0
 
 
@@ -292,7 +305,8 @@ def _row(label: str, trials: list[dict], epochs: str) -> str:
 
 
 def pbt_runs(raw: dict[str, dict]) -> list[str]:
-    return [k for k in SWEEPS if k.startswith("pbt") and k in raw]
+    """The populations pooled in the tables (pbt0-pbt2)."""
+    return [k for k in SWEEPS if k.startswith("pbt") and k in raw and k != EXACT]
 
 
 def main_table(raw: dict[str, dict]) -> str:
