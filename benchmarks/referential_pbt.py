@@ -224,12 +224,14 @@ def collect(work: Path) -> int:
     for name, sub, done, tag in (
         ("replay_stopped", "replay_stopped", "replay.done", "replay:"),
         ("replay", "replay", "replay2.done", "replay2:"),
+        ("replay_exact", "replay_exact", "replay_exact.done", "replay_exact:"),
     ):
         if (work / done).exists() and (work / sub).is_dir():
             rows = sorted((work / sub).glob("*/*/result.json"))
+            replayed = EXACT if name == "replay_exact" else REPLAYED
             out = {
-                "replayed": REPLAYED,
-                "command": f"coopmarl replay results/{REPLAYED} --trial best",
+                "replayed": replayed,
+                "command": f"coopmarl replay results/{replayed} --trial best",
                 "wall_clock": [line for line in log if line.startswith(tag)],
                 "trials": [_trial(p.parent) for p in rows],
             }
@@ -337,7 +339,7 @@ def trial_table(raw: dict[str, dict]) -> str:
         "| sweep | trial | initial seed -> final seed | exploits in its lineage | final val. acc. | final test acc. | c(B) | I(M;D) |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    for name in ("constant", "schedules", *pbt_runs(raw)):
+    for name in ("constant", "schedules", *pbt_runs(raw), EXACT):
         if name not in raw:
             continue
         for t in raw[name]["trials"]:
@@ -358,17 +360,52 @@ def trial_table(raw: dict[str, dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def schedule(trial: dict, lineage: list[dict], iterations: int) -> dict[str, list[float]]:
-    """Each mutable key per iteration 1..iterations along the trial's lineage (Tune's replay rule: the first
-    logged donor config until the first exploit's donor iteration, then each new config)."""
+def restored_steps(raw_sweep: dict) -> dict[tuple[str, int, str], int]:
+    """(recipient tag, its logged iteration, donor tag) -> the iteration its donor's weights were from.
+
+    Read from the recipient's rows: after an exploit at iteration ``i + 1`` (Tune logs ``i``) the next
+    row is the first since a restore, at the checkpoint's iteration + 1. Tune 2.60 logged the donor's
+    latest iteration instead, which differs when the donor trained on past its checkpoint; the logs of
+    ``pbt0_exact`` (after the fix) already hold the checkpoint's.
+    """
+    by_index = {t["dir"].split("_")[3]: t["rows"] for t in raw_sweep["trials"]}
+    cursor: dict[str, int] = {}
+    out = {}
+    for e in raw_sweep["exploits"]:
+        index = e["trial"].split("_")[0]
+        rows = by_index[index]
+        i = cursor.get(index, 0)
+        while i < len(rows) and rows[i]["iteration"] != e["trial_iteration"] + 1:
+            i += 1
+        cursor[index] = i + 1
+        key = (e["trial"], e["trial_iteration"], e["donor"])
+        after = rows[i + 1] if i + 1 < len(rows) else None
+        out[key] = after["iteration"] - 1 if after and after["since_restore"] == 1 else e["donor_iteration"]
+    return out
+
+
+def switch_step(raw_sweep: dict, step: dict) -> int:
+    """The iteration after which ``step``'s new config trained (the donor checkpoint's iteration)."""
+    return restored_steps(raw_sweep).get(
+        (step["trial"], step["trial_iteration"], step["donor"]), step["donor_iteration"]
+    )
+
+
+def schedule(
+    trial: dict, lineage: list[dict], iterations: int, raw_sweep: dict | None = None
+) -> dict[str, list[float]]:
+    """Each mutable key per iteration 1..iterations along the trial's lineage (the first logged donor
+    config until the first exploit's switch step, then each new config); switch steps are the donors'
+    checkpointed iterations (:func:`switch_step`) when ``raw_sweep`` is given, else the logged ones."""
     if not lineage:
         start = {k: trial["grid"][k] for k in MUTABLE}
         return {SHORT[k]: [start[k]] * iterations for k in MUTABLE}
+    steps = [switch_step(raw_sweep, e) if raw_sweep else e["donor_iteration"] for e in lineage]
     out: dict[str, list[float]] = {SHORT[k]: [] for k in MUTABLE}
     for it in range(1, iterations + 1):
         cfg = lineage[0]["donor_grid"]
-        for step in lineage:
-            if it > step["donor_iteration"]:
+        for at, step in zip(steps, lineage):
+            if it > at:
                 cfg = step["new_grid"]
         for k in MUTABLE:
             out[SHORT[k]].append(cfg[k])
@@ -386,19 +423,23 @@ def schedule_table(raw: dict[str, dict]) -> str:
         return ""
     marks = (1, 50, 100, 150, 200)
     lines = [
-        "| population | best trial | exploits | lambda at iteration "
+        "| population | best trial | config switches after iteration (Tune's logged step where it differs) | lambda at iteration "
         + " / ".join(map(str, marks))
         + " | beta | listener bonus |",
         "|---|---|---|---|---|---|",
     ]
-    for r in runs:
+    for r in [*runs, *([EXACT] if EXACT in raw else [])]:
         t = best(raw[r]["trials"])
         lin = lineage_of(raw[r], t)
-        s = schedule(t, lin, len({row["iteration"] for row in t["rows"]}) or 200)
+        s = schedule(t, lin, len({row["iteration"] for row in t["rows"]}) or 200, raw[r])
         n = len(s["lambda"])
         pick = [m for m in marks if m <= n]
         cells = [" / ".join(f"{s[key][m - 1]:{fmt}}" for m in pick) for key, fmt in SCHEDULE_FORMATS]
-        lines.append(f"| {r} | {t['dir'].split('_')[2]} | {len(lin)} | " + " | ".join(cells) + " |")
+        steps = []
+        for e in lin:
+            at = switch_step(raw[r], e)
+            steps.append(str(at) if at == e["donor_iteration"] else f"{at} ({e['donor_iteration']})")
+        lines.append(f"| {r} | {t['dir'].split('_')[2]} | {', '.join(steps) or 'none'} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -427,6 +468,36 @@ def replay_table(raw: dict[str, dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def twins(replay_rows: list[dict], population: list[dict]) -> int:
+    """Replay rows equal, on every metric of :data:`TWIN_KEYS`, to a row of the same iteration in the population."""
+    seen = {(r["iteration"], *(r[k] for k in TWIN_KEYS)) for t in population for r in t["rows"]}
+    return sum((r["iteration"], *(r[k] for k in TWIN_KEYS)) in seen for r in replay_rows)
+
+
+TWIN_KEYS = ("train_reward", "validation_accuracy", "test_accuracy", "effective_cardinality", "mutual_information")
+
+
+def exact_replay_table(raw: dict[str, dict]) -> str:
+    if "replay_exact" not in raw or EXACT not in raw:
+        return ""
+    target = best(raw[EXACT]["trials"])
+    orig, rows = final(target), raw["replay_exact"]["trials"][0]["rows"]
+    rep = rows[-1]
+    lines = [
+        "| | final val. acc. | final test acc. | c(B) | I(M;D) | train reward |",
+        "|---|---|---|---|---|---|",
+        f"| {EXACT} best trial (original) | {orig['validation_accuracy']:.3f} | {orig['test_accuracy']:.3f} | "
+        f"{orig['effective_cardinality']:.0f} | {orig['mutual_information']:.4f} | {orig['train_reward']:.6f} |",
+        f"| its replay (`coopmarl replay`) | {rep['validation_accuracy']:.3f} | {rep['test_accuracy']:.3f} | "
+        f"{rep['effective_cardinality']:.0f} | {rep['mutual_information']:.4f} | {rep['train_reward']:.6f} |",
+        "",
+        f"Final row identical on {', '.join(TWIN_KEYS)}: {all(rep[k] == orig[k] for k in TWIN_KEYS)}. "
+        f"Replay rows equal on all of them to a row of the same iteration in the original population: "
+        f"{twins(rows, raw[EXACT]['trials'])} of {len(rows)}.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
 def figure(raw: dict[str, dict], path: Path) -> None:
     import matplotlib
 
@@ -446,7 +517,7 @@ def figure(raw: dict[str, dict], path: Path) -> None:
         t = best(raw[r]["trials"])
         rows = t["rows"]
         per_it = rows[-1]["epoch"] / rows[-1]["iteration"]
-        s = schedule(t, lineage_of(raw[r], t), rows[-1]["iteration"])
+        s = schedule(t, lineage_of(raw[r], t), rows[-1]["iteration"], raw[r])
         x = [per_it * (k + 1) for k in range(len(s["lambda"]))]
         c = colours[(4 + i) % len(colours)]
         ax_l.step(x, s["lambda"], where="post", color=c, lw=2, label=f"PBT {r} best trial")
@@ -491,7 +562,9 @@ def tables(raw: dict[str, dict]) -> str:
     if pbt_runs(raw):
         parts += ["\n### The schedules PBT found (best trial of each population)\n\n", schedule_table(raw)]
     if "replay" in raw:
-        parts += ["\n### Replay of the best PBT trial\n\n", replay_table(raw)]
+        parts += ["\n### Replay of the best PBT trial (before restores were exact)\n\n", replay_table(raw)]
+    if "replay_exact" in raw:
+        parts += [f"\n### Replay of {EXACT}'s best trial (exact restores)\n\n", exact_replay_table(raw)]
     if "replay_stopped" in raw:
         stopped = final(raw["replay_stopped"]["trials"][0])
         parts += [
