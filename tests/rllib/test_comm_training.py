@@ -160,15 +160,19 @@ def test_tuned_preset_learns_to_communicate_on_digits(tmp_path):
     Above the no-communication floor (~0.10 on this split: the listener's own label
     plus the most likely partner digit) only a listener that decodes the speaker's
     messages can score; I(M;D) > 1 nat says the speaker's messages name its digit.
+
+    Budget: seed 0's listener starts to use the messages at about iteration 60 and passes
+    2.5 x the floor at about 91 (validation 0.30 at 91, 0.39 at 101, 0.53 at 111, measured
+    when the sampling stream became the trainer's own generator); 110 iterations leave margin.
     """
     out = coopmarl(
         "train",
         "tune_configs/referential/eccles_digits.yaml",
         "--json",
         "--set",
-        "training.iterations=90",
+        "training.iterations=110",
         "--set",
-        "training.checkpoint_every=90",
+        "training.checkpoint_every=110",
         "--set",
         "algorithm.eval_games=500",
         "--set",
