@@ -446,15 +446,28 @@ def pbt_replay_scheduler(experiment: exp_mod.Experiment, source: Path, exp_dir: 
     ``exp_dir/pbt_replay_policy.txt`` (and replayed) keeps each config's ``grid`` (the values
     PBT chose) and takes ``coopmarl_experiment`` from the replay (its own output directory and
     name, no sweep). Tune starts the one trial with the first config of the chain that led to
-    the trial's weights and switches config (checkpoint, restore) at each logged step.
+    the trial's weights and switches config (checkpoint, restore) at each logged step. A step
+    that the recipients' rows contradict (a log written by stock Tune, see
+    :func:`_logging_checkpoint_step`) is replaced by the restored iteration, saying so on stderr.
     """
+    import sys
+
     from ray.tune.schedulers import PopulationBasedTrainingReplay, TrialScheduler
 
     raw = replay_raw(experiment)
     rows = read_policy(source)
+    restored = restored_donor_steps(Path(source).parent)
     for row in rows:
         for i in (4, 5):
             row[i] = {"coopmarl_experiment": raw, "grid": row[i]["grid"]}
+        step = restored.get((row[0], row[2], row[1]))
+        if step is not None and step != row[3]:
+            print(
+                f"coopmarl replay: {source.name}: the exploit logged at donor iteration {row[3]} restored "
+                f"the donor's checkpoint of iteration {step} (the recipient's result.json); switching after {step}",
+                file=sys.stderr,
+            )
+            row[3] = step
     target = Path(exp_dir) / REPLAY_POLICY_FILE
     target.write_text("".join(json.dumps(row) + "\n" for row in rows))
 
@@ -478,6 +491,45 @@ def pbt_replay_scheduler(experiment: exp_mod.Experiment, source: Path, exp_dir: 
             return decision
 
     return Replay(str(target))
+
+
+def restored_donor_steps(exp_dir: Path) -> dict[tuple[str, int, str], int]:
+    """For each exploit of ``exp_dir/pbt_global.txt``: (recipient tag, logged recipient iteration,
+    donor tag) -> the iteration of the checkpoint the recipient restored.
+
+    Read from the recipient's ``result.json``: after the exploit at its iteration ``i + 1`` (the log
+    holds ``i``) its next row is the first since a restore, at the checkpoint's iteration + 1. An
+    exploit whose recipient reported nothing after it is left out, and so is every exploit when
+    the experiment has no global log or a trial's rows are unreadable.
+    """
+    log = Path(exp_dir) / "pbt_global.txt"
+    if not log.is_file():
+        return {}
+    iterations: dict[int, list[tuple[int, int]]] = {}  # trial index -> (iteration, since restore) rows
+    try:
+        for path in Path(exp_dir).glob("*/result.json"):
+            rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+            if rows:
+                index = int(str(rows[0]["trial_id"]).rpartition("_")[2])
+                iterations[index] = [(int(r["training_iteration"]), int(r["iterations_since_restore"])) for r in rows]
+        exploits = [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}
+    out: dict[tuple[str, int, str], int] = {}
+    cursor: dict[int, int] = {}
+    for recipient, donor, at, _donor_step, *_ in exploits:
+        try:
+            index = int(str(recipient).partition("_")[0])
+        except ValueError:
+            continue
+        rows = iterations.get(index, [])
+        i = cursor.get(index, 0)
+        while i < len(rows) and rows[i][0] != at + 1:
+            i += 1
+        cursor[index] = i + 1
+        if i + 1 < len(rows) and rows[i + 1][1] == 1:
+            out[(recipient, at, donor)] = rows[i + 1][0] - 1
+    return out
 
 
 def schedule(source: Path) -> tuple[dict[str, Any], list[tuple[int, dict[str, Any]]]]:

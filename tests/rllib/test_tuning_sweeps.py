@@ -325,3 +325,34 @@ def test_a_replay_of_a_referential_pbt_trial_reproduces_it_exactly(referential_p
         if r["training_iteration"] > last_switch:
             o = original[r["training_iteration"]]
             assert [r["comm"][k] for k in REF_METRICS] == [o["comm"][k] for k in REF_METRICS], r["training_iteration"]
+
+
+def test_a_replay_of_a_stock_tune_log_switches_at_the_restored_iteration(referential_pbt, tmp_path, capsys):
+    """Logs written by stock Tune 2.60 (or by coopmarl before its fix) can name a donor iteration later
+    than the checkpoint handed over. Here the sweep's log is made late by one iteration, as stock Tune
+    writes it when the donor trained one more iteration: the replay's schedule takes the iteration the
+    recipient restored, from its result.json, and says so."""
+    import shutil
+
+    exp_dir = tmp_path / "sweep"
+    shutil.copytree(referential_pbt, exp_dir)
+    target = perturbed_trials(exp_dir)[0]
+    policy = tuning.policy_file(exp_dir, target.trial_id)
+    true_steps = [row[3] for row in tuning.read_policy(policy)]
+    late = [json.loads(line) for line in policy.read_text().splitlines()]
+    for row in late:
+        row[3] += 1
+    policy.write_text("".join(json.dumps(r) + "\n" for r in late))
+    glob_log = exp_dir / "pbt_global.txt"
+    rows_ = [json.loads(line) for line in glob_log.read_text().splitlines()]
+    for row in rows_:
+        row[3] += 1
+    glob_log.write_text("".join(json.dumps(r) + "\n" for r in rows_))
+
+    _, experiment = replay_experiment(exp_dir, target.trial_id, out_dir=tmp_path / "out")
+    out = tmp_path / "replay"
+    out.mkdir()
+    tuning.build_scheduler(experiment, out)
+    replayed = tuning.read_policy(out / tuning.REPLAY_POLICY_FILE)
+    assert [row[3] for row in replayed] == true_steps
+    assert "restored the donor's checkpoint of iteration" in capsys.readouterr().err
