@@ -189,7 +189,10 @@ def test_every_mutated_config_exits_0_or_2_without_a_traceback(tmp_path):
     elapsed = time.perf_counter() - start
     print(f"{len(times)} examples in {elapsed:.1f}s; slowest validation {max(times):.2f}s; outcomes {seen}")
     assert elapsed < 90 * EXAMPLES / 250
-    assert seen.get(2, 0) > 50 and seen.get(0, 0) > 5, seen  # the mutations hit both outcomes
+    # the mutations hit both outcomes. Exit 0 is rare: 3 to 8 of the 250 in runs of 2026-12-20, because
+    # the examples differ in a few places from run to run despite derandomize (seen: 5 of 250 differed
+    # between two runs of one tree; cause not found), so "> 5" failed now and then.
+    assert seen.get(2, 0) > 50 and seen.get(0, 0) >= 1, seen
 
 
 def test_the_fuzz_sees_every_domain():
