@@ -189,9 +189,11 @@ def test_every_mutated_config_exits_0_or_2_without_a_traceback(tmp_path):
     elapsed = time.perf_counter() - start
     print(f"{len(times)} examples in {elapsed:.1f}s; slowest validation {max(times):.2f}s; outcomes {seen}")
     assert elapsed < 90 * EXAMPLES / 250
-    # the mutations hit both outcomes. Exit 0 is rare: 3 to 8 of the 250 in runs of 2026-12-20, because
-    # the examples differ in a few places from run to run despite derandomize (seen: 5 of 250 differed
-    # between two runs of one tree; cause not found), so "> 5" failed now and then.
+    # the mutations hit both outcomes. Exit 0 is rare (3 to 8 of the 250 in runs of 2026-12-20) and the
+    # examples are not fixed by derandomize alone: Hypothesis 6.17x mixes string constants harvested from
+    # every loaded module into st.text(), so which test files ran before this one, or a string added
+    # anywhere in the code, changes a few examples (5 of 250 between this file alone and after 9 others).
+    # "> 5" failed that way; at least one exit 0 is what the check means.
     assert seen.get(2, 0) > 50 and seen.get(0, 0) >= 1, seen
 
 
