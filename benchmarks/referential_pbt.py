@@ -103,22 +103,17 @@ def run(work: Path) -> int:
         if rc != 0:
             return rc
         (work / f"{name}.done").touch()
-    if not (work / "replay.done").exists():
+    # the replay of each replayed sweep's best trial
+    for name, sweep in (("replay", REPLAYED), ("replay_exact", EXACT)):
+        if (work / f"{name}.done").exists():
+            continue
         rc, took = _coopmarl(
-            "replay", str(work / "res" / REPLAYED), "--trial", "best", "--out", str(work / "replay"), "--json"
+            "replay", str(work / "res" / sweep), "--trial", "best", "--out", str(work / name), "--json"
         )
-        _log(work, "replay", rc, took)
+        _log(work, name, rc, took)
         if rc != 0:
             return rc
-        (work / "replay.done").touch()
-    if not (work / "replay_exact.done").exists():
-        rc, took = _coopmarl(
-            "replay", str(work / "res" / EXACT), "--trial", "best", "--out", str(work / "replay_exact"), "--json"
-        )
-        _log(work, "replay_exact", rc, took)
-        if rc != 0:
-            return rc
-        (work / "replay_exact.done").touch()
+        (work / f"{name}.done").touch()
     return 0
 
 
@@ -221,14 +216,13 @@ def collect(work: Path) -> int:
         (DATA / f"{name}.json").write_text(json.dumps(out, indent=0) + "\n")
     # replay_stopped: the first replay, which Tune's replay ended at its first checkpoint after a switch
     # (fixed in rllib_ext.tuning.pbt_replay_scheduler); replay: the one after the fix (replay2 in the log)
-    for name, sub, done, tag in (
-        ("replay_stopped", "replay_stopped", "replay.done", "replay:"),
-        ("replay", "replay", "replay2.done", "replay2:"),
-        ("replay_exact", "replay_exact", "replay_exact.done", "replay_exact:"),
+    for name, replayed, done, tag in (
+        ("replay_stopped", REPLAYED, "replay.done", "replay:"),
+        ("replay", REPLAYED, "replay2.done", "replay2:"),
+        ("replay_exact", EXACT, "replay_exact.done", "replay_exact:"),
     ):
-        if (work / done).exists() and (work / sub).is_dir():
-            rows = sorted((work / sub).glob("*/*/result.json"))
-            replayed = EXACT if name == "replay_exact" else REPLAYED
+        if (work / done).exists() and (work / name).is_dir():
+            rows = sorted((work / name).glob("*/*/result.json"))
             out = {
                 "replayed": replayed,
                 "command": f"coopmarl replay results/{replayed} --trial best",
@@ -361,34 +355,23 @@ def trial_table(raw: dict[str, dict]) -> str:
 
 
 def restored_steps(raw_sweep: dict) -> dict[tuple[str, int, str], int]:
-    """(recipient tag, its logged iteration, donor tag) -> the iteration its donor's weights were from.
+    """(recipient tag, its logged iteration, donor tag) -> the iteration its donor's weights were from,
+    read from the recipients' rows (:func:`rllib_ext.tuning.match_restores`). Tune 2.60 logged the
+    donor's latest iteration instead, which differs when the donor trained on past its checkpoint;
+    the logs of ``pbt0_exact`` (after the fix) already hold the checkpoint's."""
+    from rllib_ext.tuning import match_restores
 
-    Read from the recipient's rows: after an exploit at iteration ``i + 1`` (Tune logs ``i``) the next
-    row is the first since a restore, at the checkpoint's iteration + 1. Tune 2.60 logged the donor's
-    latest iteration instead, which differs when the donor trained on past its checkpoint; the logs of
-    ``pbt0_exact`` (after the fix) already hold the checkpoint's.
-    """
-    by_index = {t["dir"].split("_")[3]: t["rows"] for t in raw_sweep["trials"]}
-    cursor: dict[str, int] = {}
-    out = {}
-    for e in raw_sweep["exploits"]:
-        index = e["trial"].split("_")[0]
-        rows = by_index[index]
-        i = cursor.get(index, 0)
-        while i < len(rows) and rows[i]["iteration"] != e["trial_iteration"] + 1:
-            i += 1
-        cursor[index] = i + 1
-        key = (e["trial"], e["trial_iteration"], e["donor"])
-        after = rows[i + 1] if i + 1 < len(rows) else None
-        out[key] = after["iteration"] - 1 if after and after["since_restore"] == 1 else e["donor_iteration"]
-    return out
+    rows = {
+        int(t["dir"].split("_")[3]): [(r["iteration"], r["since_restore"]) for r in t["rows"]]
+        for t in raw_sweep["trials"]
+    }
+    return match_restores([(e["trial"], e["donor"], e["trial_iteration"]) for e in raw_sweep["exploits"]], rows)
 
 
-def switch_step(raw_sweep: dict, step: dict) -> int:
-    """The iteration after which ``step``'s new config trained (the donor checkpoint's iteration)."""
-    return restored_steps(raw_sweep).get(
-        (step["trial"], step["trial_iteration"], step["donor"]), step["donor_iteration"]
-    )
+def switch_step(restored: dict[tuple[str, int, str], int], step: dict) -> int:
+    """The iteration after which ``step``'s new config trained (the donor checkpoint's iteration; the
+    logged one where the rows do not say)."""
+    return restored.get((step["trial"], step["trial_iteration"], step["donor"]), step["donor_iteration"])
 
 
 def schedule(
@@ -400,7 +383,8 @@ def schedule(
     if not lineage:
         start = {k: trial["grid"][k] for k in MUTABLE}
         return {SHORT[k]: [start[k]] * iterations for k in MUTABLE}
-    steps = [switch_step(raw_sweep, e) if raw_sweep else e["donor_iteration"] for e in lineage]
+    restored = restored_steps(raw_sweep) if raw_sweep else {}
+    steps = [switch_step(restored, e) for e in lineage]
     out: dict[str, list[float]] = {SHORT[k]: [] for k in MUTABLE}
     for it in range(1, iterations + 1):
         cfg = lineage[0]["donor_grid"]
@@ -435,9 +419,10 @@ def schedule_table(raw: dict[str, dict]) -> str:
         n = len(s["lambda"])
         pick = [m for m in marks if m <= n]
         cells = [" / ".join(f"{s[key][m - 1]:{fmt}}" for m in pick) for key, fmt in SCHEDULE_FORMATS]
+        restored = restored_steps(raw[r])
         steps = []
         for e in lin:
-            at = switch_step(raw[r], e)
+            at = switch_step(restored, e)
             steps.append(str(at) if at == e["donor_iteration"] else f"{at} ({e['donor_iteration']})")
         lines.append(f"| {r} | {t['dir'].split('_')[2]} | {', '.join(steps) or 'none'} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

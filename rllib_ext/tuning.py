@@ -39,6 +39,7 @@ import copy
 import importlib.util
 import json
 import random
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -450,8 +451,6 @@ def pbt_replay_scheduler(experiment: exp_mod.Experiment, source: Path, exp_dir: 
     that the recipients' rows contradict (a log written by stock Tune, see
     :func:`_logging_checkpoint_step`) is replaced by the restored iteration, saying so on stderr.
     """
-    import sys
-
     from ray.tune.schedulers import PopulationBasedTrainingReplay, TrialScheduler
 
     raw = replay_raw(experiment)
@@ -494,41 +493,50 @@ def pbt_replay_scheduler(experiment: exp_mod.Experiment, source: Path, exp_dir: 
 
 
 def restored_donor_steps(exp_dir: Path) -> dict[tuple[str, int, str], int]:
-    """For each exploit of ``exp_dir/pbt_global.txt``: (recipient tag, logged recipient iteration,
-    donor tag) -> the iteration of the checkpoint the recipient restored.
-
-    Read from the recipient's ``result.json``: after the exploit at its iteration ``i + 1`` (the log
-    holds ``i``) its next row is the first since a restore, at the checkpoint's iteration + 1. An
-    exploit whose recipient reported nothing after it is left out, and so is every exploit when
-    the experiment has no global log or a trial's rows are unreadable.
-    """
+    """:func:`match_restores` of ``exp_dir/pbt_global.txt`` against its trials' ``result.json``
+    (empty when the experiment has no global log or a file is unreadable)."""
     log = Path(exp_dir) / "pbt_global.txt"
     if not log.is_file():
         return {}
-    iterations: dict[int, list[tuple[int, int]]] = {}  # trial index -> (iteration, since restore) rows
+    rows: dict[int, list[tuple[int, int]]] = {}
     try:
         for path in Path(exp_dir).glob("*/result.json"):
-            rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-            if rows:
-                index = int(str(rows[0]["trial_id"]).rpartition("_")[2])
-                iterations[index] = [(int(r["training_iteration"]), int(r["iterations_since_restore"])) for r in rows]
+            results = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+            if results:
+                index = int(str(results[0]["trial_id"]).rpartition("_")[2])
+                rows[index] = [(int(r["training_iteration"]), int(r["iterations_since_restore"])) for r in results]
         exploits = [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
     except (OSError, ValueError, KeyError, TypeError):
         return {}
+    return match_restores([tuple(e[:3]) for e in exploits], rows)
+
+
+def match_restores(
+    exploits: list[tuple[str, str, int]], rows: dict[int, list[tuple[int, int]]]
+) -> dict[tuple[str, int, str], int]:
+    """(recipient tag, logged recipient iteration, donor tag) -> the iteration of the checkpoint the
+    recipient restored, for each exploit ``(recipient tag, donor tag, logged recipient iteration)`` of a
+    PBT log in its order; ``rows[i]`` is trial ``i``'s ``(training_iteration, iterations_since_restore)``
+    per reported result, in file order.
+
+    After the exploit at its iteration ``n + 1`` (the log holds ``n``) a recipient's next row is the
+    first since a restore, at the checkpoint's iteration + 1. An exploit whose recipient reported
+    nothing after it is left out.
+    """
     out: dict[tuple[str, int, str], int] = {}
     cursor: dict[int, int] = {}
-    for recipient, donor, at, _donor_step, *_ in exploits:
+    for recipient, donor, at in exploits:
         try:
             index = int(str(recipient).partition("_")[0])
         except ValueError:
             continue
-        rows = iterations.get(index, [])
+        trial = rows.get(index, [])
         i = cursor.get(index, 0)
-        while i < len(rows) and rows[i][0] != at + 1:
+        while i < len(trial) and trial[i][0] != at + 1:
             i += 1
         cursor[index] = i + 1
-        if i + 1 < len(rows) and rows[i + 1][1] == 1:
-            out[(recipient, at, donor)] = rows[i + 1][0] - 1
+        if i + 1 < len(trial) and trial[i + 1][1] == 1:
+            out[(recipient, at, donor)] = trial[i + 1][0] - 1
     return out
 
 

@@ -19,6 +19,9 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from results_page import rewrite_between  # noqa: E402  (benchmarks/ is not a package)
+
 DATA = ROOT / "docs" / "results" / "vector_sampling"
 DOC = ROOT / "docs" / "results" / "vector_sampling.md"
 BEGIN, END = "<!-- tables:begin -->", "<!-- tables:end -->"
@@ -181,17 +184,7 @@ def main() -> int:
     args = parser.parse_args()
     if args.collect:
         collect(Path(args.collect))
-    text = DOC.read_text()
-    head, rest = text.split(BEGIN, 1)
-    _, tail = rest.split(END, 1)
-    new = f"{head}{BEGIN}\n{tables()}{END}{tail}"
-    if args.check:
-        if new != text:
-            print(f"{DOC}: tables disagree with {DATA}; run {Path(__file__).name}", file=sys.stderr)
-            return 1
-        return 0
-    DOC.write_text(new)
-    return 0
+    return rewrite_between(DOC, BEGIN, END, tables(), args.check, f"run scripts/{Path(__file__).name}")
 
 
 if __name__ == "__main__":
