@@ -1,0 +1,17 @@
+# Table 3.6 at the thesis's budget (issue 20), our tuned row: convMAAC and MAAC on both topologies,
+# 3 seeds, 750 iterations x 400 env steps = 3,000 episodes of 100 steps per trial, A2C updates at our
+# tuned rates (1e-3 / 3e-3), LSTM off, on the vector sampler (per-agent semantics: the same loss as the
+# per-agent view, docs/results/vector_sampling.md). commMAAC and IAC: table36_3000_{comm,iac}.yaml.
+#   python benchmarks/maintenance_table36.py run      (runs the three sweeps, evaluates, writes raw data)
+base: table36_sweep.yaml
+training:
+  iterations: 750
+  sampler: vector
+  checkpoint_every: 50
+  keep_checkpoints: 1
+  name: table36_3000
+tune:
+  grid:
+    model.critic: [convmaac, maac]
+    env.config.topology: [complete, star]
+    training.seed: [0, 1, 2]
