@@ -2,8 +2,13 @@
 # 3 seeds, 750 iterations x 400 env steps = 3,000 episodes of 100 steps per trial, A2C updates at our
 # tuned rates (1e-3 / 3e-3), LSTM off, on the vector sampler (per-agent semantics: the same loss as the
 # per-agent view, docs/results/vector_sampling.md). commMAAC and IAC: table36_3000_{comm,iac}.yaml.
+# One gradient step per 400-env-step batch (minibatch_size: null). With 400-agent-step minibatches
+# (9 steps per batch, the 1,000-episode setting) the two trials that ran (convMAAC, seed 0) collapsed
+# to "maintain every asset every step" after 770-900 episodes (docs/results/maintenance_table36.md).
 #   python benchmarks/maintenance_table36.py run      (runs the three sweeps, evaluates, writes raw data)
 base: table36_sweep.yaml
+algorithm:
+  minibatch_size: null
 training:
   iterations: 750
   sampler: vector

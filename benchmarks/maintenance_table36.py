@@ -1,0 +1,505 @@
+"""Issue 20: thesis Table 3.6 at the thesis's budget (3,000 episodes, 3 seeds), from committed raw data.
+
+MAAC, convMAAC, commMAAC and IAC on both topologies, each trained for 750 iterations of 400 env
+steps (3,000 episodes of 100 steps), seeds 0-2, A2C updates at our tuned rates with the LSTM off
+(``tune_configs/maintenance/table36_3000*.yaml``). The centralised critics train on the vector
+sampler (per-agent semantics); IAC, whose critic is local, on RLlib's stock EnvRunner.
+
+    .venv/bin/python benchmarks/maintenance_table36.py run --work DIR       # the sweeps (resumed when interrupted)
+    .venv/bin/python benchmarks/maintenance_table36.py collect --work DIR   # export, evaluate -> raw data
+    .venv/bin/python benchmarks/maintenance_table36.py report [--check]
+
+``collect`` exports each trial's last checkpoint as an actor-only artefact
+(``docs/results/maintenance/table36_3000/artefacts/<method>-<topology>/seed<N>/``) and runs it without
+Ray, greedily, on 100 test episodes (episode seeds from 10,000: never used in training), beside the
+corrective and preventive heuristics on the same episodes. It writes every episode to ``raw.json``
+and every trial's training curve (sampled, exploring episodes, one entry per iteration) to
+``curves.json``. ``report`` rewrites the tables of ``docs/results/maintenance_table36.md`` and its
+figure from those files (``--check``: exit 1 when the page disagrees, used by
+tests/test_regenerate_results.py). Nothing is chosen: every trial of every sweep is in the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from results_page import rewrite_between
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "docs" / "results" / "maintenance" / "table36_3000"
+RAW = DATA / "raw.json"
+CURVES = DATA / "curves.json"
+FIGURE = DATA / "curves.png"
+FIGURE_OTHER = DATA / "curves_other_runs.png"
+DOC = ROOT / "docs" / "results" / "maintenance_table36.md"
+BEGIN, END = "<!-- tables:begin -->", "<!-- tables:end -->"
+CONFIGS = ROOT / "tune_configs" / "maintenance"
+ONE = "tune.grid={model.critic: [convmaac], env.config.topology: [star], training.seed: [0]}"
+# name -> (config, --set overrides, in the table). The table's three sweeps first; then every other
+# run made for this table, reported beside it: the first attempt (9 minibatches of 400 agent steps per
+# batch, as the 1,000-episode runs had; stopped after its convMAAC trials collapsed) and the three
+# single-trial diagnostics run on convMAAC / star / seed 0 to choose the table's setting.
+SWEEPS: dict[str, tuple[str, list[str], bool]] = {
+    "table36_3000": ("table36_3000.yaml", [], True),
+    "table36_3000_comm": ("table36_3000_comm.yaml", [], True),
+    "table36_3000_iac": ("table36_3000_iac.yaml", [], True),
+    "first_mb400": ("table36_3000.yaml", ["--set", "algorithm.minibatch_size=400"], False),
+    "diag_whole_batch": ("table36_3000.yaml", ["--set", ONE], False),
+    "diag_thesis_rates": (
+        "table36_3000.yaml",
+        ["--set", "algorithm.minibatch_size=400", "--set", "algorithm.actor_lr=1e-4"]
+        + ["--set", "algorithm.critic_lr=5e-4", "--set", ONE],
+        False,
+    ),
+    "diag_per_agent": (
+        "table36_3000.yaml",
+        ["--set", "algorithm.minibatch_size=400", "--set", "training.sampler=rllib", "--set", ONE],
+        False,
+    ),
+}
+EVAL_SEED = 10_000  # test episodes: seeds never used in training
+VAL_SEED = 20_000  # validation episodes (the diagnostics' choice), never used for the table
+VAL_EPISODES = 20
+EPISODES = 100
+METRICS = ("availability", "maintenance_frequency", "completed_operations", "episode_return", "component_failures")
+CURVE_KEYS = ("availability", "maintenance_frequency", "episode_return_mean")
+METHODS = ("convMAAC", "MAAC", "commMAAC", "IAC")
+HEURISTICS = ("Preventive", "Corrective")
+TOPOLOGIES = ("complete", "star")
+THESIS = {  # Table 3.6: (availability, maintenance frequency); the thesis gives no commMAAC row
+    ("MAAC", "complete"): (0.9972, 0.898),
+    ("MAAC", "star"): (0.998, 0.886),
+    ("convMAAC", "complete"): (0.9997, 1.100),
+    ("convMAAC", "star"): (0.9997, 1.092),
+    ("IAC", "complete"): (0.9803, 7.449),
+    ("IAC", "star"): (0.97, 8.463),
+    ("Corrective", "complete"): (0.8750, 1.112),
+    ("Corrective", "star"): (0.7911, 1.111),
+    ("Preventive", "complete"): (0.9638, 1.086),
+    ("Preventive", "star"): (0.9384, 1.074),
+}
+# two-sided 95 % Student t quantiles by degrees of freedom (n seeds - 1)
+T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
+
+
+# ----------------------------------------------------------------------------------------------- run
+def run(work: Path) -> int:
+    """Each sweep not yet finished (``<name>.done`` in WORK), resumed when its directory exists."""
+    work.mkdir(parents=True, exist_ok=True)
+    for name, (config, sets, _) in SWEEPS.items():
+        if (work / f"{name}.done").exists():
+            continue
+        resume = ["--resume", str(work / "res" / name)] if (work / "res" / name).exists() else []
+        args = ["tune", str(CONFIGS / config), "--json", *sets]
+        args += ["--set", f"training.output_dir={work / 'res'}", "--set", f"training.name={name}"]
+        print(f"[maintenance_table36] {name}: coopmarl {' '.join(args + resume)}", file=sys.stderr, flush=True)
+        start = time.time()
+        rc = subprocess.run([sys.executable, "-m", "rllib_ext", *args, *resume], cwd=ROOT).returncode
+        load = os.getloadavg()
+        with (work / "log.txt").open("a") as f:
+            f.write(f"{name}: rc {rc}, {time.time() - start:.0f} s, load {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}\n")
+        if rc != 0:
+            return rc
+        (work / f"{name}.done").touch()
+    return 0
+
+
+# ------------------------------------------------------------------------------------------- collect
+def _trials(work: Path) -> list[dict]:
+    trials = []
+    for name, (_, _, in_table) in SWEEPS.items():
+        exp_dir = work / "res" / name
+        found = sorted(exp_dir.glob("*/params.json"))
+        if not found:
+            raise SystemExit(f"{exp_dir}: no trials (params.json) found; run `run --work {work}` first")
+        for params in found:
+            p = json.loads(params.read_text())
+            raw, grid = p["coopmarl_experiment"], p.get("grid", {})
+            model = raw.get("model", {})
+            critic = grid.get("model.critic", model.get("critic", "convmaac"))
+            actor = grid.get("model.actor", model.get("actor", "local"))
+            method = "commMAAC" if actor == "comm" else {"maac": "MAAC", "convmaac": "convMAAC", "iac": "IAC"}[critic]
+            result = params.parent / "result.json"
+            text = result.read_text() if result.exists() else ""
+            rows = [json.loads(line) for line in text.splitlines() if line.strip()]
+            checkpoints = sorted(params.parent.glob("checkpoint_*"))
+            algo = raw.get("algorithm", {})
+            if in_table and (
+                not rows or not checkpoints or rows[-1]["training_iteration"] < raw["training"]["iterations"]
+            ):
+                raise SystemExit(f"{params.parent}: unfinished trial of a table sweep; resume it with `run`")
+            if not rows or not checkpoints:
+                print(f"{params.parent.name}: stopped before its first checkpoint, left out", file=sys.stderr)
+                continue
+            trials.append(
+                {
+                    "sweep": name,
+                    "in_table": in_table,
+                    "planned_iterations": raw["training"]["iterations"],
+                    "minibatch_size": grid.get("algorithm.minibatch_size", algo.get("minibatch_size")),
+                    "actor_lr": grid.get("algorithm.actor_lr", algo.get("actor_lr")),
+                    "critic_lr": grid.get("algorithm.critic_lr", algo.get("critic_lr")),
+                    "trial": params.parent.name.split("_")[2],
+                    "method": method,
+                    "topology": grid["env.config.topology"],
+                    "seed": int(grid["training.seed"]),
+                    "sampler": raw.get("training", {}).get("sampler", "rllib"),
+                    "iterations": rows[-1]["training_iteration"],
+                    "env_steps": int(rows[-1]["env_runners"]["num_env_steps_sampled_lifetime"]),
+                    "train_time_s": rows[-1]["time_total_s"],
+                    "checkpoint": checkpoints[-1],
+                    "rows": rows,
+                }
+            )
+    return trials
+
+
+def collect(work: Path, episodes: int) -> int:
+    import rllib_ext.training  # noqa: F401  (registers the envs and modules)
+    from envs.common.stats import episode_seeds
+    from envs.maintenance import MaintenanceConfig, MaintenanceCore
+    from envs.maintenance.evaluation import run_episode
+    from envs.maintenance.heuristics import corrective, preventive
+    from rllib_ext.checkpoints import load_experiment
+    from rllib_ext.export import export
+    from rllib_ext.maintenance.deploy import ExportedPolicy
+
+    trials = _trials(work)
+    splits = {"test": episode_seeds(EVAL_SEED, episodes), "validation": episode_seeds(VAL_SEED, VAL_EPISODES)}
+    if (DATA / "artefacts").exists():
+        shutil.rmtree(DATA / "artefacts")
+    records, curves, meta = [], [], []
+    configs: dict[str, MaintenanceConfig] = {}
+    for t in trials:
+        env_config = load_experiment(t["checkpoint"]).env.config
+        configs.setdefault(t["topology"], env_config)
+        if env_config != configs[t["topology"]]:
+            raise SystemExit(f"{t['checkpoint']}: env.config differs from the other {t['topology']} trials")
+        if t["in_table"]:  # committed: `coopmarl infer` runs them, the regenerate test replays them
+            art = DATA / "artefacts" / f"{t['method']}-{t['topology']}" / f"seed{t['seed']}"
+            export(t["checkpoint"], art)
+        else:
+            art = Path(tempfile.mkdtemp()) / "artefact"
+            export(t["checkpoint"], art)
+        policy = ExportedPolicy(art)
+        core = MaintenanceCore(env_config)
+        start = time.perf_counter()
+        for split, seeds in splits.items():
+            if split == "validation" and t["in_table"]:
+                continue  # the table's trials are not chosen between
+            for s in seeds:
+                m = run_episode(core, policy, s).metrics()
+                records.append(_record(t["sweep"], t["method"], t["topology"], t["seed"], split, s, m))
+        print(
+            f"{t['sweep']} {t['method']} {t['topology']} seed {t['seed']}: {time.perf_counter() - start:.1f} s",
+            file=sys.stderr,
+        )
+        curves.append(
+            {
+                **{k: t[k] for k in ("sweep", "method", "topology", "seed")},
+                "iteration": [r["training_iteration"] for r in t["rows"]],
+                "time_total_s": [round(r["time_total_s"], 3) for r in t["rows"]],
+                "env_steps": [int(r["env_runners"]["num_env_steps_sampled_lifetime"]) for r in t["rows"]],
+                **{k: [r["env_runners"].get(k) for r in t["rows"]] for k in CURVE_KEYS},
+            }
+        )
+        meta.append(
+            {k: v for k, v in t.items() if k not in ("rows", "checkpoint")} | {"checkpoint": t["checkpoint"].name}
+        )
+    for topology, env_config in configs.items():
+        core = MaintenanceCore(env_config)
+        for label, policy in (("Preventive", preventive), ("Corrective", corrective)):
+            for split, seeds in splits.items():
+                for s in seeds:
+                    m = run_episode(core, policy, s).metrics()
+                    records.append(_record("heuristic", label, topology, None, split, s, m))
+    DATA.mkdir(parents=True, exist_ok=True)
+    RAW.write_text(
+        json.dumps(
+            {
+                "episodes": episodes,
+                "eval_seed": EVAL_SEED,
+                "validation": {"episodes": VAL_EPISODES, "seed": VAL_SEED},
+                "policy": "exported actor, greedy (argmax), no Ray",
+                "env_configs": {k: _mapping(v) for k, v in configs.items()},
+                "trials": meta,
+                "wall_clock": (work / "log.txt").read_text().splitlines() if (work / "log.txt").exists() else [],
+                "machine": f"{platform.machine()}, {os.cpu_count()} cores",
+                "records": records,
+            },
+            indent=1,
+        )
+    )
+    CURVES.write_text(json.dumps(curves, separators=(",", ":")))
+    print(f"wrote {RAW} ({len(records)} episodes) and {CURVES}", file=sys.stderr)
+    return 0
+
+
+def _record(sweep: str, method: str, topology: str, train_seed, split: str, episode_seed: int, m: dict) -> dict:
+    return {
+        "sweep": sweep,
+        "split": split,
+        "method": method,
+        "topology": topology,
+        "train_seed": train_seed,
+        "episode_seed": int(episode_seed),
+        **{k: float(m[k]) for k in METRICS},
+    }
+
+
+def _mapping(config) -> dict:
+    from envs.common.config import to_mapping
+
+    return to_mapping(config)
+
+
+# -------------------------------------------------------------------------------------------- report
+def _mean(xs: list[float]) -> float:
+    return sum(xs) / len(xs)
+
+
+def _seed_stats(values: list[float]) -> tuple[float, float, float]:
+    """Mean, std (population, as the thesis's "std over seeds") and 95 % CI half-width (Student t)."""
+    n = len(values)
+    mu = _mean(values)
+    std = math.sqrt(sum((v - mu) ** 2 for v in values) / n)
+    sample_sd = math.sqrt(sum((v - mu) ** 2 for v in values) / (n - 1)) if n > 1 else float("nan")
+    return mu, std, T95.get(n - 1, 1.96) * sample_sd / math.sqrt(n) if n > 1 else float("nan")
+
+
+def _table_sweeps() -> set[str]:
+    return {name for name, (_, _, in_table) in SWEEPS.items() if in_table}
+
+
+def _means(recs: list[dict], metric: str, **match) -> dict:
+    """Per training seed, the mean of ``metric`` over the records that match (``None``: a heuristic)."""
+    out: dict = {}
+    for r in recs:
+        if all(r[k] == v for k, v in match.items()):
+            out.setdefault(r["train_seed"], []).append(r[metric])
+    return {s: _mean(v) for s, v in sorted(out.items(), key=lambda kv: -1 if kv[0] is None else kv[0])}
+
+
+def tables(raw: dict, curves: list[dict]) -> str:
+    table = _table_sweeps()
+    test = [r for r in raw["records"] if r["split"] == "test"]
+    mine = [r for r in test if r["sweep"] in table]
+
+    def heuristic(name: str, topology: str, metric: str, split: str = "test") -> float:
+        vals = [
+            r[metric] for r in raw["records"] if (r["method"], r["topology"], r["split"]) == (name, topology, split)
+        ]
+        return _mean(vals)
+
+    cols = (("availability", 4), ("maintenance_frequency", 3), ("episode_return", 1))
+    lines = [
+        f"Greedy evaluation of each trial's exported actor on the same {raw['episodes']} test episodes "
+        f"(episode seeds from {raw['eval_seed']}); mean ± std over training seeds, [95 % CI] (Student t "
+        "over the seeds' means). Heuristics: mean ± std over the episodes.",
+        "",
+        "| model | seeds | " + " | ".join(f"{x} avail. | {x} maint. freq. | {x} return" for x in TOPOLOGIES) + " |",
+        "|---|---|" + "---|" * (3 * len(TOPOLOGIES)),
+    ]
+    for method in METHODS:
+        cells, n = [], 0
+        for x in TOPOLOGIES:
+            for metric, d in cols:
+                vals = list(_means(mine, metric, method=method, topology=x).values())
+                n = max(n, len(vals))
+                if not vals:
+                    cells.append("–")
+                    continue
+                mu, sd, ci = _seed_stats(vals)
+                cells.append(f"{mu:.{d}f} ± {sd:.{d}f} [±{ci:.{d}f}]")
+        lines.append(f"| {method} (ours) | {n} | " + " | ".join(cells) + " |")
+    for name in HEURISTICS:
+        cells = []
+        for x in TOPOLOGIES:
+            for metric, d in cols:
+                vals = [r[metric] for r in test if (r["method"], r["topology"]) == (name, x)]
+                mu = _mean(vals)
+                cells.append(f"{mu:.{d}f} ± {math.sqrt(_mean([(v - mu) ** 2 for v in vals])):.{d}f}")
+        lines.append(f"| {name} (ours) | – | " + " | ".join(cells) + " |")
+    for name in (*METHODS, *HEURISTICS):
+        if (name, TOPOLOGIES[0]) in THESIS:
+            cells = [c for x in TOPOLOGIES for c in (f"{THESIS[(name, x)][0]:.4f}", f"{THESIS[(name, x)][1]:.3f}", "–")]
+            lines.append(f"| {name} (thesis) | 3 | " + " | ".join(cells) + " |")
+
+    lines += ["", "Availability against the preventive heuristic, in absolute points and relative:", ""]
+    lines += ["| model | " + " | ".join(f"{x} ours | {x} thesis" for x in TOPOLOGIES) + " |"]
+    lines += ["|---|" + "---|" * (2 * len(TOPOLOGIES))]
+    for method in METHODS:
+        cells = []
+        for x in TOPOLOGIES:
+            prev = heuristic("Preventive", x, "availability")
+            vals = list(_means(mine, "availability", method=method, topology=x).values())
+            ours = _mean(vals) if vals else float("nan")
+            cells.append(f"{100 * (ours - prev):+.2f} pts ({100 * (ours - prev) / prev:+.2f} %)")
+            if (method, x) in THESIS:
+                ta, pa = THESIS[(method, x)][0], THESIS[("Preventive", x)][0]
+                cells.append(f"{100 * (ta - pa):+.2f} pts ({100 * (ta - pa) / pa:+.2f} %)")
+            else:
+                cells.append("–")
+        lines.append(f"| {method} | " + " | ".join(cells) + " |")
+
+    lines += ["", "Training time until the sampled (exploring) availability first exceeds preventive's:", ""]
+    lines += ["| model | topology | " + " | ".join(f"seed {s}" for s in (0, 1, 2)) + " |", "|---|---|---|---|---|"]
+    for method in METHODS:
+        for x in TOPOLOGIES:
+            prev = heuristic("Preventive", x, "availability")
+            cells = []
+            ours = [c for c in curves if c["sweep"] in table and (c["method"], c["topology"]) == (method, x)]
+            for c in sorted(ours, key=lambda c: c["seed"]):
+                hit = next((i for i, a in enumerate(c["availability"]) if a is not None and a > prev), None)
+                cells.append(
+                    "not reached"
+                    if hit is None
+                    else f"{c['time_total_s'][hit]:.0f} s, {c['env_steps'][hit] // 100} episodes"
+                )
+            if cells:
+                lines.append(f"| {method} | {x} | " + " | ".join(cells) + " |")
+
+    lines += [
+        "",
+        "Every trial of every run, the table's and the others (test-episode means; validation: "
+        f"{raw['validation']['episodes']} episodes from seed {raw['validation']['seed']}, run for the "
+        "trials outside the table only):",
+        "",
+    ]
+    lines += [
+        "| run | model | topology | seed | sampler | minibatch | lr (actor / critic) | episodes | train s | "
+        "avail. | maint. freq. | return | validation avail. / freq. |"
+    ]
+    lines += ["|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    order = list(SWEEPS)
+    for t in sorted(
+        raw["trials"], key=lambda t: (order.index(t["sweep"]), METHODS.index(t["method"]), t["topology"], t["seed"])
+    ):
+        key = {"sweep": t["sweep"], "method": t["method"], "topology": t["topology"]}
+        m = {k: _means(test, k, **key)[t["seed"]] for k, _ in cols}
+        val = [r for r in raw["records"] if r["split"] == "validation" and r["sweep"] == t["sweep"]]
+        v = "–"
+        if val:
+            va = _means(val, "availability", **key)[t["seed"]]
+            vf = _means(val, "maintenance_frequency", **key)[t["seed"]]
+            v = f"{va:.4f} / {vf:.3f}"
+        stopped = "" if t["iterations"] >= t["planned_iterations"] else f" (stopped at {t['iterations']})"
+        mb = "batch" if t["minibatch_size"] is None else str(t["minibatch_size"])
+        lines.append(
+            f"| {t['sweep']} | {t['method']} | {t['topology']} | {t['seed']} | {t['sampler']} | {mb} | "
+            f"{t['actor_lr']:g} / {t['critic_lr']:g} | {t['env_steps'] // 100:,}{stopped} | {t['train_time_s']:.0f} | "
+            f"{m['availability']:.4f} | {m['maintenance_frequency']:.3f} | {m['episode_return']:.1f} | {v} |"
+        )
+    vals = [r for r in raw["records"] if r["split"] == "validation" and r["method"] == "Preventive"]
+    for x in sorted({r["topology"] for r in vals}):
+        lines.append(
+            f"\nPreventive on the validation episodes, {x}: availability {heuristic('Preventive', x, 'availability', 'validation'):.4f}, "
+            f"maint. freq. {heuristic('Preventive', x, 'maintenance_frequency', 'validation'):.3f}."
+        )
+    if raw.get("wall_clock"):
+        lines += ["", "Wall-clock of each sweep (`coopmarl tune`, 2 trials at a time unless said):", ""]
+        lines += [f"- `{line}`" for line in raw["wall_clock"]]
+    return "\n".join(lines) + "\n"
+
+
+def figure(raw: dict, curves: list[dict], path: Path, sweeps: set[str], title: str) -> None:
+    """Thesis Fig. 3.7 for our runs: sampled availability and maintenance frequency against training
+    episodes (10-iteration moving average), mean and min-max band over seeds, per topology, with the
+    preventive heuristic's test-episode mean dashed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    colours = ["tab:blue", "tab:orange", "tab:purple", "tab:green", "tab:red", "tab:brown", "tab:gray"]
+    groups: dict = {}
+    for c in curves:
+        if c["sweep"] in sweeps:
+            label = (
+                c["method"]
+                if len(sweeps) <= len(_table_sweeps()) and sweeps <= _table_sweeps()
+                else f"{c['sweep']} {c['method']}"
+            )
+            groups.setdefault(label, []).append(c)
+    fig, axes = plt.subplots(2, len(TOPOLOGIES), figsize=(12, 7), squeeze=False)
+    for col, x in enumerate(TOPOLOGIES):
+        for row, (key, label) in enumerate(
+            (("availability", "availability"), ("maintenance_frequency", "maint. freq."))
+        ):
+            ax = axes[row][col]
+            for i, (name, group) in enumerate(groups.items()):
+                mine = [c for c in group if c["topology"] == x]
+                if not mine:
+                    continue
+                n = min(len(c[key]) for c in mine)
+                if n < 10:
+                    continue
+                ys = np.array([[np.nan if v is None else v for v in c[key][:n]] for c in mine], dtype=float)
+                ys = np.array([np.convolve(y, np.ones(10) / 10, mode="valid") for y in ys])
+                eps = np.array(mine[0]["env_steps"][9:n]) / 100
+                ax.plot(eps, np.nanmean(ys, 0), color=colours[i % len(colours)], label=name, lw=1.2)
+                ax.fill_between(eps, np.nanmin(ys, 0), np.nanmax(ys, 0), color=colours[i % len(colours)], alpha=0.2)
+            prev = _mean(
+                [
+                    r[key]
+                    for r in raw["records"]
+                    if (r["method"], r["topology"], r["split"]) == ("Preventive", x, "test")
+                ]
+            )
+            ax.axhline(prev, color="k", ls="--", lw=1, label="preventive")
+            ax.set_title(f"{title}, {x}: {label} (sampled)")
+            ax.set_xlabel("training episodes")
+            ax.set_ylim(*((0.2, 1.0) if key == "availability" else (0, 9.2)))
+            ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def report(check: bool) -> int:
+    if not RAW.exists():
+        print(f"{RAW}: no raw data; run `collect` first", file=sys.stderr)
+        return 1
+    raw = json.loads(RAW.read_text())
+    curves = json.loads(CURVES.read_text())
+    rc = rewrite_between(
+        DOC, BEGIN, END, tables(raw, curves), check, "run `python benchmarks/maintenance_table36.py report`"
+    )
+    if not check:
+        table = _table_sweeps()
+        figure(raw, curves, FIGURE, table, "Table 3.6 runs")
+        figure(raw, curves, FIGURE_OTHER, set(SWEEPS) - table, "other runs")
+    return rc
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    p = sub.add_parser("run")
+    p.add_argument("--work", type=Path, required=True)
+    p = sub.add_parser("collect")
+    p.add_argument("--work", type=Path, required=True)
+    p.add_argument("--episodes", type=int, default=EPISODES)
+    p = sub.add_parser("report")
+    p.add_argument("--check", action="store_true")
+    args = parser.parse_args()
+    if args.cmd == "run":
+        return run(args.work)
+    if args.cmd == "collect":
+        return collect(args.work, args.episodes)
+    return report(args.check)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
