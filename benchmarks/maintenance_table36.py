@@ -41,14 +41,16 @@ RAW = DATA / "raw.json"
 CURVES = DATA / "curves.json"
 FIGURE = DATA / "curves.png"
 FIGURE_OTHER = DATA / "curves_other_runs.png"
+FIGURE_TRACE = DATA / "trajectory_star_router.png"
 DOC = ROOT / "docs" / "results" / "maintenance_table36.md"
 BEGIN, END = "<!-- tables:begin -->", "<!-- tables:end -->"
 CONFIGS = ROOT / "tune_configs" / "maintenance"
 ONE = "tune.grid={model.critic: [convmaac], env.config.topology: [star], training.seed: [0]}"
 # name -> (config, --set overrides, in the table). The table's three sweeps first; then every other
 # run made for this table, reported beside it: the first attempt (9 minibatches of 400 agent steps per
-# batch, as the 1,000-episode runs had; stopped after its convMAAC trials collapsed) and the three
-# single-trial diagnostics run on convMAAC / star / seed 0 to choose the table's setting.
+# batch, as the 1,000-episode runs had; stopped after its convMAAC trials collapsed), the three
+# single-trial diagnostics run on convMAAC / star / seed 0 to choose the table's setting, and IAC at
+# the thesis's IAC rates (star, seed 0).
 SWEEPS: dict[str, tuple[str, list[str], bool]] = {
     "table36_3000": ("table36_3000.yaml", [], True),
     "table36_3000_comm": ("table36_3000_comm.yaml", [], True),
@@ -59,6 +61,12 @@ SWEEPS: dict[str, tuple[str, list[str], bool]] = {
         "table36_3000.yaml",
         ["--set", "algorithm.minibatch_size=400", "--set", "algorithm.actor_lr=1e-4"]
         + ["--set", "algorithm.critic_lr=5e-4", "--set", ONE],
+        False,
+    ),
+    "diag_iac_thesis_rates": (
+        "table36_3000_iac.yaml",
+        ["--set", "algorithm.actor_lr=5e-5", "--set", "algorithm.critic_lr=5e-4", "--set", "algorithm.grad_clip=0.5"]
+        + ["--set", ONE.replace("convmaac", "iac")],
         False,
     ),
     "diag_per_agent": (
@@ -165,7 +173,15 @@ def _trials(work: Path) -> list[dict]:
 
 
 def collect(work: Path, episodes: int) -> int:
+    """Export and evaluate every trial of every sweep in WORK; write ``raw.json`` and ``curves.json``."""
     import rllib_ext.training  # noqa: F401  (registers the envs and modules)
+
+    trials = _trials(work)
+    with tempfile.TemporaryDirectory() as tmp:
+        return _collect(trials, Path(tmp), episodes, work)
+
+
+def _collect(trials: list[dict], scratch: Path, episodes: int, work: Path) -> int:
     from envs.common.stats import episode_seeds
     from envs.maintenance import MaintenanceConfig, MaintenanceCore
     from envs.maintenance.evaluation import run_episode
@@ -174,7 +190,6 @@ def collect(work: Path, episodes: int) -> int:
     from rllib_ext.export import export
     from rllib_ext.maintenance.deploy import ExportedPolicy
 
-    trials = _trials(work)
     splits = {"test": episode_seeds(EVAL_SEED, episodes), "validation": episode_seeds(VAL_SEED, VAL_EPISODES)}
     if (DATA / "artefacts").exists():
         shutil.rmtree(DATA / "artefacts")
@@ -187,10 +202,9 @@ def collect(work: Path, episodes: int) -> int:
             raise SystemExit(f"{t['checkpoint']}: env.config differs from the other {t['topology']} trials")
         if t["in_table"]:  # committed: `coopmarl infer` runs them, the regenerate test replays them
             art = DATA / "artefacts" / f"{t['method']}-{t['topology']}" / f"seed{t['seed']}"
-            export(t["checkpoint"], art)
         else:
-            art = Path(tempfile.mkdtemp()) / "artefact"
-            export(t["checkpoint"], art)
+            art = scratch / f"{t['sweep']}-{t['trial']}"
+        export(t["checkpoint"], art)
         policy = ExportedPolicy(art)
         core = MaintenanceCore(env_config)
         start = time.perf_counter()
@@ -210,7 +224,7 @@ def collect(work: Path, episodes: int) -> int:
                 "iteration": [r["training_iteration"] for r in t["rows"]],
                 "time_total_s": [round(r["time_total_s"], 3) for r in t["rows"]],
                 "env_steps": [int(r["env_runners"]["num_env_steps_sampled_lifetime"]) for r in t["rows"]],
-                **{k: [r["env_runners"].get(k) for r in t["rows"]] for k in CURVE_KEYS},
+                **{k: [_round(r["env_runners"].get(k)) for r in t["rows"]] for k in CURVE_KEYS},
             }
         )
         meta.append(
@@ -224,22 +238,23 @@ def collect(work: Path, episodes: int) -> int:
                     m = run_episode(core, policy, s).metrics()
                     records.append(_record("heuristic", label, topology, None, split, s, m))
     DATA.mkdir(parents=True, exist_ok=True)
-    RAW.write_text(
-        json.dumps(
-            {
-                "episodes": episodes,
-                "eval_seed": EVAL_SEED,
-                "validation": {"episodes": VAL_EPISODES, "seed": VAL_SEED},
-                "policy": "exported actor, greedy (argmax), no Ray",
-                "env_configs": {k: _mapping(v) for k, v in configs.items()},
-                "trials": meta,
-                "wall_clock": (work / "log.txt").read_text().splitlines() if (work / "log.txt").exists() else [],
-                "machine": f"{platform.machine()}, {os.cpu_count()} cores",
-                "records": records,
-            },
-            indent=1,
-        )
+    header = json.dumps(
+        {
+            "episodes": episodes,
+            "eval_seed": EVAL_SEED,
+            "validation": {"episodes": VAL_EPISODES, "seed": VAL_SEED},
+            "policy": "exported actor, greedy (argmax), no Ray",
+            "env_configs": {k: _mapping(v) for k, v in configs.items()},
+            "trials": meta,
+            "wall_clock": (work / "log.txt").read_text().splitlines() if (work / "log.txt").exists() else [],
+            "machine": f"{platform.machine()}, {os.cpu_count()} cores",
+            "records": [],
+        },
+        indent=1,
     )
+    # one episode per line: the file stays readable and its diffs small
+    body = ",\n".join(json.dumps(r) for r in records)
+    RAW.write_text(header.replace('"records": []', f'"records": [\n{body}\n]') + "\n")
     CURVES.write_text(json.dumps(curves, separators=(",", ":")))
     print(f"wrote {RAW} ({len(records)} episodes) and {CURVES}", file=sys.stderr)
     return 0
@@ -255,6 +270,11 @@ def _record(sweep: str, method: str, topology: str, train_seed, split: str, epis
         "episode_seed": int(episode_seed),
         **{k: float(m[k]) for k in METRICS},
     }
+
+
+def _round(value: float | None) -> float | None:
+    """Six significant digits (a sampled iteration mean; the curves file stays small)."""
+    return None if value is None else float(f"{value:.6g}")
 
 
 def _mapping(config) -> dict:
@@ -412,7 +432,7 @@ def tables(raw: dict, curves: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def figure(raw: dict, curves: list[dict], path: Path, sweeps: set[str], title: str) -> None:
+def figure(raw: dict, curves: list[dict], path: Path, sweeps: set[str], title: str, low: float = 0.2) -> None:
     """Thesis Fig. 3.7 for our runs: sampled availability and maintenance frequency against training
     episodes (10-iteration moving average), mean and min-max band over seeds, per topology, with the
     preventive heuristic's test-episode mean dashed."""
@@ -460,11 +480,43 @@ def figure(raw: dict, curves: list[dict], path: Path, sweeps: set[str], title: s
             ax.axhline(prev, color="k", ls="--", lw=1, label="preventive")
             ax.set_title(f"{title}, {x}: {label} (sampled)")
             ax.set_xlabel("training episodes")
-            ax.set_ylim(*((0.2, 1.0) if key == "availability" else (0, 9.2)))
+            ax.set_ylim(*((low, 1.0) if key == "availability" else (0, 9.2)))
             ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def figure_trajectory(raw: dict, path: Path, method: str = "convMAAC", topology: str = "star", asset: int = 0) -> None:
+    """Thesis Fig. 3.8 for our runs: the first test episode of seed 0's committed ``method`` actor on
+    ``topology``, asset ``asset`` (the star's router), above the same episode under preventive."""
+    import tempfile as tmpdirs
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from envs.common.config import from_mapping
+    from envs.maintenance import MaintenanceConfig
+    from envs.maintenance.heuristics import preventive
+    from envs.maintenance.plot import plot_policy_episode
+    from rllib_ext.maintenance.deploy import ExportedPolicy
+
+    config = from_mapping(MaintenanceConfig, raw["env_configs"][topology], prefix="env.config")
+    seed = next(r["episode_seed"] for r in raw["records"] if r["split"] == "test" and r["method"] == method)
+    policies = (
+        (f"{method} (training seed 0)", ExportedPolicy(DATA / "artefacts" / f"{method}-{topology}" / "seed0")),
+        ("preventive", preventive),
+    )
+    with tmpdirs.TemporaryDirectory() as tmp:
+        panels = []
+        for i, (name, policy) in enumerate(policies):
+            title = f"{name}, {topology}, asset {asset}, first test episode (seed {seed})"
+            png = plot_policy_episode(config, policy, seed, Path(tmp, f"{i}.png"), asset, title=title)
+            panels.append(plt.imread(png))
+    plt.imsave(path, np.concatenate(panels, axis=0))
 
 
 def report(check: bool) -> int:
@@ -478,8 +530,9 @@ def report(check: bool) -> int:
     )
     if not check:
         table = _table_sweeps()
-        figure(raw, curves, FIGURE, table, "Table 3.6 runs")
+        figure(raw, curves, FIGURE, table, "Table 3.6 runs", low=0.6)
         figure(raw, curves, FIGURE_OTHER, set(SWEEPS) - table, "other runs")
+        figure_trajectory(raw, FIGURE_TRACE)
     return rc
 
 

@@ -3,9 +3,10 @@
 # tuned rates (1e-3 / 3e-3), LSTM off, on the vector sampler (per-agent semantics: the same loss as the
 # per-agent view, docs/results/vector_sampling.md). commMAAC and IAC: table36_3000_{comm,iac}.yaml.
 # One gradient step per 400-env-step batch (minibatch_size: null). With 400-agent-step minibatches
-# (9 steps per batch, the 1,000-episode setting) the two trials that ran (convMAAC, seed 0) collapsed
-# to "maintain every asset every step" after 770-900 episodes (docs/results/maintenance_table36.md).
-#   python benchmarks/maintenance_table36.py run      (runs the three sweeps, evaluates, writes raw data)
+# (9 steps per batch, the 1,000-episode setting) both trials that ran (convMAAC, seed 0) turned to
+# requesting maintenance of every asset every step from episode ~860 (complete) / ~1,030 (star), and
+# ended at 0.25-0.29 availability (docs/results/maintenance_table36.md, "Every run").
+#   python benchmarks/maintenance_table36.py run --work DIR   (then: collect --work DIR; report)
 base: table36_sweep.yaml
 algorithm:
   minibatch_size: null
