@@ -155,8 +155,9 @@ def _trials(work: Path) -> list[dict]:
                     "in_table": in_table,
                     "planned_iterations": raw["training"]["iterations"],
                     "minibatch_size": grid.get("algorithm.minibatch_size", algo.get("minibatch_size")),
-                    "actor_lr": grid.get("algorithm.actor_lr", algo.get("actor_lr")),
-                    "critic_lr": grid.get("algorithm.critic_lr", algo.get("critic_lr")),
+                    # `--set algorithm.actor_lr=5e-5` is YAML 1.1's string "5e-5" in params.json (the config coerces it)
+                    "actor_lr": float(grid.get("algorithm.actor_lr", algo.get("actor_lr"))),
+                    "critic_lr": float(grid.get("algorithm.critic_lr", algo.get("critic_lr"))),
                     "trial": params.parent.name.split("_")[2],
                     "method": method,
                     "topology": grid["env.config.topology"],

@@ -86,3 +86,41 @@ def test_the_plotted_pbt_schedules_are_what_the_trials_trained_under():
                 assert row["beta"] == sched["beta"][it - 1] and row["listener"] == sched["listener"][it - 1]
                 checked += 1
     assert checked >= 20 * len(runs) * 4  # at least one perturbation interval per trial
+
+
+def test_regenerate_maintenance_table36_from_raw_data():
+    check_page("benchmarks/maintenance_table36.py", "report")
+
+
+def test_committed_table36_actors_reproduce_their_raw_episodes():
+    """Table 3.6's raw episodes are what the committed actors do: rerun seed 0 of every method on both
+    topologies for the first 2 test episodes, with the env config recorded beside the data."""
+    import json
+
+    import pytest
+
+    from envs.common.config import from_mapping
+    from envs.maintenance import MaintenanceConfig, MaintenanceCore
+    from envs.maintenance.evaluation import run_episode
+    from rllib_ext.maintenance.deploy import ExportedPolicy
+
+    data = REPO / "docs" / "results" / "maintenance" / "table36_3000"
+    raw = json.loads((data / "raw.json").read_text())
+    checked = 0
+    for trial in raw["trials"]:
+        if trial["seed"] != 0:
+            continue
+        config = from_mapping(MaintenanceConfig, raw["env_configs"][trial["topology"]], prefix="env.config")
+        policy = ExportedPolicy(data / "artefacts" / f"{trial['method']}-{trial['topology']}" / "seed0")
+        episodes = [
+            r
+            for r in raw["records"]
+            if (r["method"], r["topology"], r["train_seed"]) == (trial["method"], trial["topology"], 0)
+        ][:2]
+        core = MaintenanceCore(config)
+        for record in episodes:
+            m = run_episode(core, policy, record["episode_seed"]).metrics()
+            for name in ("availability", "maintenance_frequency", "episode_return"):
+                assert m[name] == pytest.approx(record[name], rel=1e-9), (trial["method"], trial["topology"], name)
+        checked += 1
+    assert checked >= 8, f"only {checked} seed-0 trials committed (4 methods x 2 topologies expected)"
