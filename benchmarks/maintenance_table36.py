@@ -33,6 +33,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from maintenance_learning import THESIS  # Table 3.6: (availability, maintenance frequency); no commMAAC row
 from results_page import rewrite_between
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -84,18 +85,6 @@ CURVE_KEYS = ("availability", "maintenance_frequency", "episode_return_mean")
 METHODS = ("convMAAC", "MAAC", "commMAAC", "IAC")
 HEURISTICS = ("Preventive", "Corrective")
 TOPOLOGIES = ("complete", "star")
-THESIS = {  # Table 3.6: (availability, maintenance frequency); the thesis gives no commMAAC row
-    ("MAAC", "complete"): (0.9972, 0.898),
-    ("MAAC", "star"): (0.998, 0.886),
-    ("convMAAC", "complete"): (0.9997, 1.100),
-    ("convMAAC", "star"): (0.9997, 1.092),
-    ("IAC", "complete"): (0.9803, 7.449),
-    ("IAC", "star"): (0.97, 8.463),
-    ("Corrective", "complete"): (0.8750, 1.112),
-    ("Corrective", "star"): (0.7911, 1.111),
-    ("Preventive", "complete"): (0.9638, 1.086),
-    ("Preventive", "star"): (0.9384, 1.074),
-}
 # two-sided 95 % Student t quantiles by degrees of freedom (n seeds - 1)
 T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
 
