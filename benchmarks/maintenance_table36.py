@@ -14,9 +14,11 @@ sampler (per-agent semantics); IAC, whose critic is local, on RLlib's stock EnvR
 Ray, greedily, on 100 test episodes (episode seeds from 10,000: never used in training), beside the
 corrective and preventive heuristics on the same episodes. It writes every episode to ``raw.json``
 and every trial's training curve (sampled, exploring episodes, one entry per iteration) to
-``curves.json``. ``report`` rewrites the tables of ``docs/results/maintenance_table36.md`` and its
-figure from those files (``--check``: exit 1 when the page disagrees, used by
-tests/test_regenerate_results.py). Nothing is chosen: every trial of every sweep is in the table.
+``curves.json``. The other runs made for the table (``SWEEPS`` entries outside it: a first attempt and
+diagnostics) are evaluated on the same test episodes and on 20 validation episodes and reported
+beside it. ``report`` rewrites the tables of ``docs/results/maintenance_table36.md`` and its figures
+from those files (``--check``: exit 1 when the page disagrees, used by
+tests/test_regenerate_results.py). No trial of the table's sweeps is chosen or left out.
 """
 
 from __future__ import annotations
@@ -27,7 +29,6 @@ import math
 import os
 import platform
 import shutil
-import subprocess
 import sys
 import tempfile
 import time
@@ -35,6 +36,7 @@ from pathlib import Path
 
 from maintenance_learning import THESIS  # Table 3.6: (availability, maintenance frequency); no commMAAC row
 from results_page import rewrite_between
+from sweeps import run_sweeps
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "docs" / "results" / "maintenance" / "table36_3000"
@@ -85,30 +87,12 @@ CURVE_KEYS = ("availability", "maintenance_frequency", "episode_return_mean")
 METHODS = ("convMAAC", "MAAC", "commMAAC", "IAC")
 HEURISTICS = ("Preventive", "Corrective")
 TOPOLOGIES = ("complete", "star")
-# two-sided 95 % Student t quantiles by degrees of freedom (n seeds - 1)
-T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
 
 
 # ----------------------------------------------------------------------------------------------- run
 def run(work: Path) -> int:
     """Each sweep not yet finished (``<name>.done`` in WORK), resumed when its directory exists."""
-    work.mkdir(parents=True, exist_ok=True)
-    for name, (config, sets, _) in SWEEPS.items():
-        if (work / f"{name}.done").exists():
-            continue
-        resume = ["--resume", str(work / "res" / name)] if (work / "res" / name).exists() else []
-        args = ["tune", str(CONFIGS / config), "--json", *sets]
-        args += ["--set", f"training.output_dir={work / 'res'}", "--set", f"training.name={name}"]
-        print(f"[maintenance_table36] {name}: coopmarl {' '.join(args + resume)}", file=sys.stderr, flush=True)
-        start = time.time()
-        rc = subprocess.run([sys.executable, "-m", "rllib_ext", *args, *resume], cwd=ROOT).returncode
-        load = os.getloadavg()
-        with (work / "log.txt").open("a") as f:
-            f.write(f"{name}: rc {rc}, {time.time() - start:.0f} s, load {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}\n")
-        if rc != 0:
-            return rc
-        (work / f"{name}.done").touch()
-    return 0
+    return run_sweeps(work, {n: (CONFIGS / c, sets) for n, (c, sets, _) in SWEEPS.items()}, "maintenance_table36")
 
 
 # ------------------------------------------------------------------------------------------- collect
@@ -172,6 +156,7 @@ def collect(work: Path, episodes: int) -> int:
 
 
 def _collect(trials: list[dict], scratch: Path, episodes: int, work: Path) -> int:
+    from envs.common.config import to_mapping
     from envs.common.stats import episode_seeds
     from envs.maintenance import MaintenanceConfig, MaintenanceCore
     from envs.maintenance.evaluation import run_episode
@@ -234,7 +219,7 @@ def _collect(trials: list[dict], scratch: Path, episodes: int, work: Path) -> in
             "eval_seed": EVAL_SEED,
             "validation": {"episodes": VAL_EPISODES, "seed": VAL_SEED},
             "policy": "exported actor, greedy (argmax), no Ray",
-            "env_configs": {k: _mapping(v) for k, v in configs.items()},
+            "env_configs": {k: to_mapping(v) for k, v in configs.items()},
             "trials": meta,
             "wall_clock": (work / "log.txt").read_text().splitlines() if (work / "log.txt").exists() else [],
             "machine": f"{platform.machine()}, {os.cpu_count()} cores",
@@ -267,12 +252,6 @@ def _round(value: float | None) -> float | None:
     return None if value is None else float(f"{value:.6g}")
 
 
-def _mapping(config) -> dict:
-    from envs.common.config import to_mapping
-
-    return to_mapping(config)
-
-
 # -------------------------------------------------------------------------------------------- report
 def _mean(xs: list[float]) -> float:
     return sum(xs) / len(xs)
@@ -280,11 +259,13 @@ def _mean(xs: list[float]) -> float:
 
 def _seed_stats(values: list[float]) -> tuple[float, float, float]:
     """Mean, std (population, as the thesis's "std over seeds") and 95 % CI half-width (Student t)."""
+    from rllib_ext.plots import t975
+
     n = len(values)
     mu = _mean(values)
     std = math.sqrt(sum((v - mu) ** 2 for v in values) / n)
     sample_sd = math.sqrt(sum((v - mu) ** 2 for v in values) / (n - 1)) if n > 1 else float("nan")
-    return mu, std, T95.get(n - 1, 1.96) * sample_sd / math.sqrt(n) if n > 1 else float("nan")
+    return mu, std, t975(n - 1) * sample_sd / math.sqrt(n) if n > 1 else float("nan")
 
 
 def _table_sweeps() -> set[str]:
@@ -434,14 +415,10 @@ def figure(raw: dict, curves: list[dict], path: Path, sweeps: set[str], title: s
 
     colours = ["tab:blue", "tab:orange", "tab:purple", "tab:green", "tab:red", "tab:brown", "tab:gray"]
     groups: dict = {}
+    by_method = sweeps <= _table_sweeps()  # the table's runs by method; the other runs by run and method
     for c in curves:
         if c["sweep"] in sweeps:
-            label = (
-                c["method"]
-                if len(sweeps) <= len(_table_sweeps()) and sweeps <= _table_sweeps()
-                else f"{c['sweep']} {c['method']}"
-            )
-            groups.setdefault(label, []).append(c)
+            groups.setdefault(c["method"] if by_method else f"{c['sweep']} {c['method']}", []).append(c)
     fig, axes = plt.subplots(2, len(TOPOLOGIES), figsize=(12, 7), squeeze=False)
     for col, x in enumerate(TOPOLOGIES):
         for row, (key, label) in enumerate(

@@ -29,13 +29,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 from results_page import rewrite_between
+from sweeps import coopmarl, log, run_sweeps
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "docs" / "results" / "referential_pbt"
@@ -82,45 +80,21 @@ SHORT = {
 
 
 # ----------------------------------------------------------------------------------------------- run
-def _coopmarl(*args: str) -> tuple[int, float]:
-    start = time.time()
-    proc = subprocess.run([sys.executable, "-m", "rllib_ext", *args], cwd=ROOT, stdout=subprocess.PIPE, text=True)
-    return proc.returncode, time.time() - start
-
-
 def run(work: Path) -> int:
-    """Each sweep not yet finished (``<name>.done`` beside it), resumed when its directory exists."""
-    work.mkdir(parents=True, exist_ok=True)
-    for name, (config, sets) in SWEEPS.items():
-        if (work / f"{name}.done").exists():
-            continue
-        resume = ["--resume", str(work / "res" / name)] if (work / "res" / name).exists() else []
-        args = ["tune", str(CONFIGS / config), "--json", *sets]
-        args += ["--set", f"training.output_dir={work / 'res'}", "--set", f"training.name={name}", *resume]
-        print(f"[referential_pbt] {name}: coopmarl {' '.join(args)}", file=sys.stderr, flush=True)
-        rc, took = _coopmarl(*args)
-        _log(work, name, rc, took)
-        if rc != 0:
-            return rc
-        (work / f"{name}.done").touch()
-    # the replay of each replayed sweep's best trial
+    """Each sweep not yet finished (``<name>.done`` beside it), resumed when its directory exists,
+    then the replay of each replayed sweep's best trial."""
+    rc = run_sweeps(work, {n: (CONFIGS / c, sets) for n, (c, sets) in SWEEPS.items()}, "referential_pbt")
+    if rc != 0:
+        return rc
     for name, sweep in (("replay", REPLAYED), ("replay_exact", EXACT)):
         if (work / f"{name}.done").exists():
             continue
-        rc, took = _coopmarl(
-            "replay", str(work / "res" / sweep), "--trial", "best", "--out", str(work / name), "--json"
-        )
-        _log(work, name, rc, took)
+        rc, took = coopmarl("replay", str(work / "res" / sweep), "--trial", "best", "--out", str(work / name), "--json")
+        log(work, name, rc, took)
         if rc != 0:
             return rc
         (work / f"{name}.done").touch()
     return 0
-
-
-def _log(work: Path, name: str, rc: int, took: float) -> None:
-    load = os.getloadavg()
-    with (work / "log.txt").open("a") as f:
-        f.write(f"{name}: rc {rc}, {took:.0f} s, load {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}\n")
 
 
 def _wall_clock(work: Path) -> list[str]:

@@ -25,6 +25,11 @@ from rllib_ext.lifecycle import Trial, load_trials, metric_value
 _T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262, 10: 2.228}
 
 
+def t975(dof: int) -> float:
+    """The two-sided 95 % Student-t quantile for ``dof`` degrees of freedom (1.96 beyond 10)."""
+    return _T975.get(dof, 1.96)
+
+
 def group_label(trial: Trial) -> str:
     rest = {k: v for k, v in trial.grid.items() if k != "training.seed"}
     return ", ".join(f"{k}={v}" for k, v in sorted(rest.items())) or "all trials"
@@ -47,7 +52,7 @@ def curves(trials: list[Trial], key: str) -> dict[str, dict[str, np.ndarray]]:
             n = np.sum(~np.isnan(values), axis=0)
             mean = np.nanmean(values, axis=0) if len(iters) else np.array([])
             std = np.nanstd(values, axis=0, ddof=1) if len(series) > 1 else np.zeros_like(mean)
-        t = np.array([_T975.get(int(k) - 1, 1.96) if k > 1 else 0.0 for k in n])
+        t = np.array([t975(int(k) - 1) if k > 1 else 0.0 for k in n])
         half = np.where(n > 1, t * std / np.sqrt(np.maximum(n, 1)), 0.0)
         out[label] = {"iteration": np.array(iters), "mean": mean, "low": mean - half, "high": mean + half, "n": n}
     return out

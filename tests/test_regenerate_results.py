@@ -108,14 +108,15 @@ def test_committed_table36_actors_reproduce_their_raw_episodes():
     raw = json.loads((data / "raw.json").read_text())
     checked = 0
     for trial in raw["trials"]:
-        if trial["seed"] != 0:
+        if trial["seed"] != 0 or not trial["in_table"]:
             continue
         config = from_mapping(MaintenanceConfig, raw["env_configs"][trial["topology"]], prefix="env.config")
         policy = ExportedPolicy(data / "artefacts" / f"{trial['method']}-{trial['topology']}" / "seed0")
         episodes = [
             r
             for r in raw["records"]
-            if (r["method"], r["topology"], r["train_seed"]) == (trial["method"], trial["topology"], 0)
+            if (r["sweep"], r["split"], r["method"], r["topology"], r["train_seed"])
+            == (trial["sweep"], "test", trial["method"], trial["topology"], 0)
         ][:2]
         core = MaintenanceCore(config)
         for record in episodes:
