@@ -215,8 +215,11 @@ class ExportedModule:
             shape = (batch, int(self.recurrent["layers"]), int(self.recurrent["cell_size"]))
             self._state = (self.torch.zeros(shape), self.torch.zeros(shape))
 
-    def logits(self, obs: np.ndarray, state: np.ndarray | None = None) -> np.ndarray:
-        """``[B, A]`` logits for ``obs [B, F]`` (and the network state for ``comm`` actors)."""
+    def logits(
+        self, obs: np.ndarray, state: np.ndarray | None = None, edge_index: np.ndarray | None = None
+    ) -> np.ndarray:
+        """``[B, A]`` logits for ``obs [B, F]`` (and the network state for ``comm`` actors, the
+        network graph ``edge_index [2, E]`` for ``graph`` actors, whose rows are the graph's nodes)."""
         torch = self.torch
         obs_t = torch.as_tensor(np.asarray(obs, dtype=np.float32))
         if self.recurrent and (self._state is None or self._state[0].shape[0] != obs_t.shape[0]):
@@ -230,6 +233,10 @@ class ExportedModule:
                     raise ValueError(f"module {self.module_id!r} needs the network state (actor: comm)")
                 st = torch.as_tensor(np.asarray(state, dtype=np.float32))
                 args.append(st.unsqueeze(0).expand(obs_t.shape[0], *st.shape) if st.dim() == 2 else st)
+            elif name == "edge_index":
+                if edge_index is None:
+                    raise ValueError(f"module {self.module_id!r} needs the network graph (actor: graph)")
+                args.append(torch.as_tensor(np.asarray(edge_index, dtype=np.int64).reshape(2, -1)))
             elif name == "h":
                 args.append(self._state[0])
             elif name == "c":

@@ -171,8 +171,13 @@ def save_weights(module: nn.Module, path_stem: Path) -> dict[str, Any]:
     return {"file": path.name, "format": fmt, "tensors": {name: list(t.shape) for name, t in tensors.items()}}
 
 
-def maybe_onnx(flat: nn.Module, example, names_in, names_out, path: Path, required: bool) -> str | None:
-    """ONNX beside the TorchScript when ``onnx`` is importable (TorchScript-based exporter)."""
+def maybe_onnx(
+    flat: nn.Module, example, names_in, names_out, path: Path, required: bool, dynamic_axes: dict | None = None
+) -> str | None:
+    """ONNX beside the TorchScript when ``onnx`` is importable (TorchScript-based exporter).
+
+    ``dynamic_axes``: ONNX's mapping of input/output names to their variable axes (default: axis 0
+    of every input and output is the batch)."""
     try:
         import onnx  # noqa: F401
     except ImportError:
@@ -186,7 +191,7 @@ def maybe_onnx(flat: nn.Module, example, names_in, names_out, path: Path, requir
             str(path),
             input_names=names_in,
             output_names=names_out,
-            dynamic_axes={name: {0: "batch"} for name in names_in + names_out},
+            dynamic_axes=dynamic_axes or {name: {0: "batch"} for name in names_in + names_out},
             dynamo=False,
         )
     except Exception as err:  # an exporter gap must not cost the TorchScript artefact

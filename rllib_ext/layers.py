@@ -1,4 +1,4 @@
-"""Network pieces shared by the wings: plain MLPs and the one action-masking rule.
+"""Network pieces shared by the wings: plain MLPs, graph propagation and the one action-masking rule.
 
 Masking (thesis 3.1.1, 4.5.2; docs/architecture.md): ``masked = logits +
 clamp(log(mask), min=MASK_LOGIT)``. A masked action's logit sits
@@ -27,3 +27,20 @@ def mlp(sizes: list[int]) -> nn.Sequential:
 def mask_logits(logits: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     """``logits + log(mask)`` with ``log 0`` clamped to :data:`MASK_LOGIT` (zero probability, no NaN)."""
     return logits + torch.clamp(torch.log(mask.to(logits.dtype)), min=MASK_LOGIT)
+
+
+def graph_propagate(x: torch.Tensor, edge_index: torch.Tensor) -> torch.Tensor:
+    """One GCN propagation ``D^-1/2 (A + I) D^-1/2 x`` over the nodes axis of ``x [..., N, D]``.
+
+    ``edge_index [2, E]`` (int64, row 0 sources, row 1 targets, no self loops; list both directions for
+    an undirected graph) is an input, not a parameter: the same weights run on a graph of any size.
+    ``deg_i = 1 + in-degree(i)``, the normalisation of ``torch_geometric``'s ``gcn_norm`` with self loops.
+    Only tensor operations (no Python loop over nodes or edges), so ``torch.jit.trace`` keeps N and E
+    dynamic.
+    """
+    src, dst = edge_index[0], edge_index[1]
+    deg = torch.ones_like(x[..., 0]).index_add(-1, dst, torch.ones_like(x[..., src, 0]))  # [..., N]
+    norm = deg.rsqrt()
+    weight = (norm[..., src] * norm[..., dst]).unsqueeze(-1)  # [..., E, 1]
+    out = x * (norm * norm).unsqueeze(-1)  # the self loop
+    return out.index_add(-2, dst, x[..., src, :] * weight)

@@ -48,6 +48,12 @@ def build_config(experiment: exp_mod.Experiment):
     if model.actor == "comm" and not experiment.env.config.include_asset_id:
         # the attention actor tells its neighbours apart by their one-hot ids (was an error inside the trial)
         raise ConfigError("model.actor: 'comm' needs the one-hot asset id (env.config.include_asset_id: true)")
+    if model.actor == "graph" and not (joint or vector):
+        # a per-agent row does not say which node of the graph it is; the joint samples hold them all
+        raise ConfigError(
+            "model.actor: 'graph' reads the whole network at once: train it with training.sampler: 'vector' "
+            "(or training.agent_view: 'joint'), not the per-agent view"
+        )
     if vector and training.fault_injection_step is not None:
         raise ConfigError("training.fault_injection_step: not supported with training.sampler: 'vector'")
     if vector and not joint and algo.name != "a2c":

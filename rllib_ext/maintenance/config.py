@@ -26,9 +26,13 @@ class MaintenanceModelSection:
 
     critic: Literal["maac", "convmaac", "iac"] = "convmaac"
     """Centralised FCN critic (``maac``), GCN critic (``convmaac``) or local critic (``iac``)."""
-    actor: Literal["local", "comm"] = "local"
+    actor: Literal["local", "comm", "graph"] = "local"
     """``local``: the actor reads its own observation. ``comm``: commMAAC, the actor also
-    attends over its graph neighbours' encodings (thesis eq. 3.12-3.13)."""
+    attends over its graph neighbours' encodings (thesis eq. 3.12-3.13). ``graph`` (ours, issue
+    19): the actor also reads ``graph_rounds`` rounds of GCN messages from its neighbours in the
+    network graph; no asset id needed and its parameters do not depend on N, so the exported
+    actor runs on any network (it takes the graph as an input). Trains on the joint samples of
+    ``training.sampler: vector`` or ``training.agent_view: joint``."""
     actor_hidden: tuple[int, ...] = (64, 64)
     """Widths of the actor's FCN layers (thesis: 2 layers)."""
     critic_hidden: tuple[int, ...] = (128, 128)
@@ -48,6 +52,9 @@ class MaintenanceModelSection:
     """commMAAC: width of each head's query/key/value."""
     attention_temperature: float = 1.0
     """commMAAC: tau in eq. 3.12."""
+    graph_rounds: int = 1
+    """``actor: graph``: rounds of message passing (each a linear layer, one GCN propagation over
+    the network graph with self loops, ReLU): a node hears its ``graph_rounds``-hop neighbourhood."""
     max_seq_len: int = 20
     """Length of the sequences the LSTM is trained on."""
     gcn_impl: Literal["sparse", "pyg"] = "sparse"
@@ -66,6 +73,7 @@ class MaintenanceModelSection:
         require(not self.critic_lstm or self.use_lstm, "critic_lstm", self.critic_lstm, "requires use_lstm: true")
         require(1 <= self.attention_heads <= 256, "attention_heads", self.attention_heads, "must be in [1, 256]")
         require_width("attention_dim", self.attention_dim)
+        require(1 <= self.graph_rounds <= 4, "graph_rounds", self.graph_rounds, "must be in [1, 4]")
         require(self.attention_temperature > 0, "attention_temperature", self.attention_temperature, "must be > 0")
 
 

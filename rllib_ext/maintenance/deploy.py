@@ -49,14 +49,19 @@ class ExportedPolicy:
         }
         # modules whose actor reads the network state too (commMAAC: the neighbours' messages)
         self.reads_state = {mid: "state" in spec["inputs"] for mid, spec in self.meta["modules"].items()}
+        # modules whose actor takes the network graph as an input (actor: graph; rows = all the graph's nodes)
+        self.reads_graph = {mid: "edge_index" in spec["inputs"] for mid, spec in self.meta["modules"].items()}
         self.num_actions = int(next(iter(self.meta["modules"].values()))["action_space"]["n"])
 
     def reset(self) -> None:
         for mid, module in self.modules.items():
             module.reset(len(self.rows[mid]))
 
-    def logits(self, obs: np.ndarray) -> np.ndarray:
-        """``[N, A]`` logits for the agents' observations ``obs [N, F]`` (row i = agent i)."""
+    def logits(self, obs: np.ndarray, edge_index: np.ndarray | None = None) -> np.ndarray:
+        """``[N, A]`` logits for the agents' observations ``obs [N, F]`` (row i = agent i).
+
+        ``edge_index [2, E]``: the network graph, for a ``graph`` actor (``MaintenanceCore.edge_index``).
+        """
         obs = np.asarray(obs, dtype=np.float32)
         if obs.shape[0] != len(self.agents):
             raise ValueError(f"observation has {obs.shape[0]} rows; the policy has {len(self.agents)} agents")
@@ -64,18 +69,23 @@ class ExportedPolicy:
         layout = stacked_observations(obs)  # the trained per-agent layout; "state" is a broadcast, not a copy
         for mid, module in self.modules.items():
             rows = self.rows[mid]
+            if self.reads_graph[mid]:  # one module serves every node (transferable_module checks it)
+                if edge_index is None:
+                    raise ValueError(f"module {mid!r} needs the network graph (edge_index; actor: graph)")
+                out[rows] = module.logits(layout["obs"][rows], edge_index=edge_index)
+                continue
             state = layout["state"][rows] if self.reads_state[mid] else None
             out[rows] = module.logits(layout["obs"][rows], state=state)
         return out
 
-    def actions(self, obs: np.ndarray) -> np.ndarray:
+    def actions(self, obs: np.ndarray, edge_index: np.ndarray | None = None) -> np.ndarray:
         """Greedy actions ``[N]``."""
-        return self.logits(obs).argmax(-1).astype(np.int64)
+        return self.logits(obs, edge_index).argmax(-1).astype(np.int64)
 
     def __call__(self, core) -> np.ndarray:
         if core.t == 0:
             self.reset()
-        return self.actions(core.obs)
+        return self.actions(core.obs, core.edge_index if any(self.reads_graph.values()) else None)
 
 
 def transferable_module(meta: dict[str, Any], num_assets: int) -> str:
@@ -83,7 +93,8 @@ def transferable_module(meta: dict[str, Any], num_assets: int) -> str:
 
     A policy runs on a network of another size when all its agents share one
     module whose actor reads only its own asset's observation (``reads: [obs]``;
-    an LSTM keeps one state per asset) and that observation has no asset id
+    an LSTM keeps one state per asset) or its own and its graph neighbours'
+    (``reads: [obs, graph]``: the graph is an input) and that observation has no asset id
     (``include_asset_id: false``; :func:`check_env_matches` compares the widths).
     A communicating actor (``actor: comm``) reads the whole network's state, and
     separate modules per agent have no rule for the assets they never saw.
@@ -93,7 +104,7 @@ def transferable_module(meta: dict[str, Any], num_assets: int) -> str:
     why = None
     if len(used) != 1:
         why = f"its {n_agents} agents use {len(used)} modules (only a parameter-shared actor runs on other sizes)"
-    elif meta["modules"][used[0]].get("reads", ["obs"]) != ["obs"]:
+    elif meta["modules"][used[0]].get("reads", ["obs"]) not in (["obs"], ["obs", "graph"]):
         why = f"module {used[0]!r} reads the network state ({meta['modules'][used[0]].get('actor')!r} actor)"
     elif meta["env"]["config"].get("include_asset_id", True):
         why = "it was trained with env.config.include_asset_id: true (its observation holds a one-hot asset id)"

@@ -33,16 +33,21 @@ class ModulePolicy:
         self.explore = explore
         self.use_lstm = bool(getattr(module, "use_lstm", False))
         self.comm = getattr(module, "actor_type", "local") == "comm"
+        self.graph = getattr(module, "actor_type", "local") == "graph"
         self.generator = torch.Generator().manual_seed(seed)
         self._state = None
 
     def __call__(self, core: MaintenanceCore) -> np.ndarray:
-        layout = stacked_observations(torch.from_numpy(np.array(core.obs, dtype=np.float32)), torch.broadcast_to)
+        obs = torch.from_numpy(np.array(core.obs, dtype=np.float32))
+        layout = stacked_observations(obs, torch.broadcast_to)
         if not self.comm:  # a local actor is handed its own row only
             layout = {"obs": layout["obs"]}
         n = layout["obs"].shape[0]
         batch: dict[str, Any] = {}
-        if self.use_lstm:
+        if self.graph:  # the whole network as one joint row, with this network's graph
+            edges = torch.from_numpy(np.asarray(core.edge_index, dtype=np.int64))
+            batch[Columns.OBS] = {"obs": obs.unsqueeze(0), "edge_index": edges, "_joint": True}
+        elif self.use_lstm:
             if core.t == 0 or self._state is None:
                 init = self.module.get_initial_state()
                 self._state = {k: torch.from_numpy(v).unsqueeze(0).repeat(n, 1, 1) for k, v in init.items()}
@@ -69,9 +74,8 @@ def check_runs_on(module, trained, env_config) -> None:
     """ConfigError (naming ``--env``) unless the checkpoint's actor can act on ``env_config``'s network.
 
     The rule of the exported artefact (:func:`rllib_ext.maintenance.deploy.transferable_module`): on
-    another network only a parameter-shared local actor that reads its own observation, trained without
-    the asset id; the attention actor's neighbour lists are the trained network's. The observation width
-    must match in every case.
+    another network only a parameter-shared local or graph actor trained without the asset id; the attention actor's neighbour lists are the trained network's (the ``graph`` actor is
+    handed each network's own graph). The observation width must match in every case.
     """
     from rllib_ext.maintenance.modules import MaintenanceActorCritic
 
@@ -80,7 +84,7 @@ def check_runs_on(module, trained, env_config) -> None:
         why = None
         if not isinstance(module, MaintenanceActorCritic):
             why = f"it is a {type(module).__name__} (one module over the whole network), not a per-agent actor"
-        elif getattr(module, "actor_type", "local") != "local":
+        elif getattr(module, "actor_type", "local") == "comm":
             why = f"its {module.actor_type!r} actor attends over the trained network's neighbours"
         elif trained.include_asset_id:
             why = "it was trained with env.config.include_asset_id: true (its observation holds a one-hot asset id)"

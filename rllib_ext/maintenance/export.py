@@ -34,17 +34,21 @@ class FlatActor(nn.Module):
 
     ``obs [B, F]``; ``state [B, N, F]`` (communicating actor only); ``h, c
     [B, layers, cell]`` (LSTM only); ``logits [B, A]``. The LSTM runs one time
-    step per call.
+    step per call. The graph actor is ``(obs [N, F], edge_index [2, E]) -> logits [N, A]``
+    (:meth:`MaintenanceActorCritic.graph_logits`, the code its ``_forward`` runs), for any N and E.
     """
 
-    def __init__(self, module: nn.Module, needs_state: bool, recurrent: bool):
+    def __init__(self, module: nn.Module, needs_state: bool, recurrent: bool, graph: bool = False):
         super().__init__()
         self.module = module
         self.needs_state = needs_state
         self.recurrent = recurrent
+        self.graph = graph
 
     def forward(self, *inputs: torch.Tensor):
         obs = inputs[0]
+        if self.graph:
+            return self.module.graph_logits(obs, inputs[1])
         rest = list(inputs[1:])
         state = rest.pop(0) if self.needs_state else None
         if self.recurrent:
@@ -88,7 +92,8 @@ def export(checkpoint: str | Path, experiment, out: Path, onnx: bool | None = No
     actor = actor_only(module)
     recurrent = bool(getattr(actor, "use_lstm", False))
     needs_state = getattr(actor, "actor_type", "local") == "comm"
-    flat = FlatActor(actor, needs_state, recurrent).eval()
+    graph = getattr(actor, "actor_type", "local") == "graph"
+    flat = FlatActor(actor, needs_state, recurrent, graph).eval()
 
     env_config = experiment.env.config
     core = MaintenanceCore(env_config)
@@ -101,6 +106,9 @@ def export(checkpoint: str | Path, experiment, out: Path, onnx: bool | None = No
     if needs_state:
         example.append(layout["state"].contiguous())
         names_in.append("state")
+    if graph:
+        example.append(torch.from_numpy(np.asarray(core.edge_index, dtype=np.int64)))
+        names_in.append("edge_index")
     recurrent_spec = None
     if recurrent:
         init = actor.get_initial_state()
@@ -119,8 +127,10 @@ def export(checkpoint: str | Path, experiment, out: Path, onnx: bool | None = No
 
     onnx_name = None
     if onnx is not False:
+        # the graph actor: any number of nodes (obs, logits axis 0) and edges (edge_index axis 1)
+        axes = {"obs": {0: "nodes"}, "edge_index": {1: "edges"}, "logits": {0: "nodes"}} if graph else None
         onnx_name = maybe_onnx(
-            flat, tuple(example), names_in, names_out, out / f"{MODULE_ID}.onnx", required=bool(onnx)
+            flat, tuple(example), names_in, names_out, out / f"{MODULE_ID}.onnx", required=bool(onnx), dynamic_axes=axes
         )
     # the same actor as plain tensors + its architecture: `coopmarl infer --weights-only` runs no artefact code
     weights = save_weights(actor, out / MODULE_ID)
@@ -143,7 +153,7 @@ def export(checkpoint: str | Path, experiment, out: Path, onnx: bool | None = No
                 "outputs": names_out,
                 "observation_space": space_json(obs_space),
                 "action_space": space_json(action_space),
-                "reads": ["obs", "state"] if needs_state else ["obs"],
+                "reads": ["obs", "state"] if needs_state else ["obs", "graph"] if graph else ["obs"],
                 "recurrent": recurrent_spec,
                 "actor": getattr(actor, "actor_type", "local"),
                 # the model section the actor was built from (rllib_ext.maintenance.config)

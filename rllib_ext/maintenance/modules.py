@@ -14,6 +14,15 @@ Actor:
     multi-head dot-product attention, eq. 3.12-3.13 (DGN-style), and its
     policy head reads ``[h_i, h'_i]``. At execution an agent therefore needs
     its neighbours' observations (the messages), not the whole network.
+``graph`` (ours, issue 19)
+    every agent's observation is encoded by the same FCN; ``graph_rounds``
+    rounds of ``g <- relu(GCN-propagate(W g))`` over the network graph (self
+    loops, symmetric normalisation; :func:`rllib_ext.layers.graph_propagate`)
+    start from the encodings, and the policy head reads ``[h_i, g_i]``. No
+    asset id is needed and no parameter depends on N: the graph is an input,
+    so the exported actor runs on networks of any size and shape. Only on
+    joint observations ``[B, N, F]`` (vector sampler or joint view): a
+    per-agent row does not say which node it is.
 
 Critics (built only on the Learner, ``inference_only=False``; everything under
 the ``critic`` attribute, which the EnvRunners' and exported copies lack):
@@ -52,7 +61,7 @@ from ray.rllib.core.rl_module.apis import InferenceOnlyAPI, ValueFunctionAPI
 from ray.rllib.core.rl_module.torch import TorchRLModule
 from torch import nn
 
-from rllib_ext.layers import mlp
+from rllib_ext.layers import graph_propagate, mlp
 from rllib_ext.maintenance.config import read_model_config
 
 N_DYNAMIC_FEATURES = 9  # envs.maintenance.core.OBS_FIELDS; the one-hot id follows
@@ -196,6 +205,10 @@ class MaintenanceActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
                 feat, model.attention_heads, model.attention_dim, model.attention_temperature
             )
             feat = feat + self.attention.out_dim
+        if self.actor_type == "graph":
+            self.register_buffer("graph_edge_index", edge_index.reshape(2, -1).long(), persistent=False)
+            self.graph_layers = nn.ModuleList(nn.Linear(feat, feat) for _ in range(model.graph_rounds))
+            feat = 2 * feat
         if self.use_lstm:
             self.actor_lstm = nn.LSTM(feat, self.lstm_cell_size, num_layers=2, batch_first=True)
             feat = self.lstm_cell_size
@@ -234,9 +247,28 @@ class MaintenanceActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
         zeros = np.zeros((2, self.lstm_cell_size), dtype=np.float32)
         return {"h": zeros, "c": zeros.copy()}
 
+    def graph_features(self, h: torch.Tensor, edge_index: torch.Tensor) -> torch.Tensor:
+        """``actor: graph``: ``[h, g]`` for encodings ``h [..., N, D]`` over the graph ``edge_index [2, E]``."""
+        g = h
+        for layer in self.graph_layers:
+            g = torch.relu(graph_propagate(layer(g), edge_index))
+        return torch.cat([h, g], dim=-1)
+
+    def graph_logits(self, obs: torch.Tensor, edge_index: torch.Tensor) -> torch.Tensor:
+        """``actor: graph``: logits ``[..., N, A]`` of every node of ``obs [..., N, F]`` (the exported program)."""
+        return self.pi(self.graph_features(self.actor_encoder(obs), edge_index))
+
     def _actor_features(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         own = obs["obs"]
         h = self.actor_encoder(own)
+        if self.actor_type == "graph":
+            if not obs.get("_joint"):
+                raise ValueError(
+                    "model.actor: 'graph' reads the whole network ([B, N, F]); a per-agent row does not say "
+                    "which node it is (train with training.sampler: vector)"
+                )
+            edge_index = obs.get("edge_index")
+            return self.graph_features(h, self.graph_edge_index if edge_index is None else edge_index)
         if self.actor_type != "comm":
             return h
         state = obs["state"]

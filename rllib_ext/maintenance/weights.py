@@ -17,9 +17,14 @@ with the TorchScript program and the RLModule):
     over itself and its graph neighbours (``attention.q/k/v``, ``heads``
     heads of ``head_dim``, temperature ``tau``) and ``pi`` reads
     ``[h_i, relu(concat_m sum_j alpha^m_ij V^m h_j)]``.
+``graph`` actor (issue 19)
+    ``actor_encoder`` on every node, ``graph_rounds`` rounds of
+    ``g <- relu(propagate(graph_layers.k(g)))`` over the graph handed in
+    (:func:`rllib_ext.layers.graph_propagate`), ``pi`` on ``[h_i, g_i]``.
 
 Shapes: ``obs [B, F]``, ``state [B, N, F]`` (comm only), ``h, c [B, 2, cell]``
-(LSTM only) -> ``logits [B, A]`` (and ``h, c``), as the TorchScript artefact.
+(LSTM only) -> ``logits [B, A]`` (and ``h, c``), as the TorchScript artefact; the
+graph actor takes ``obs [N, F]`` (every node) and ``edge_index [2, E]``.
 """
 
 from __future__ import annotations
@@ -33,7 +38,7 @@ from torch import nn
 
 from envs.common.config import ConfigError
 from rllib_ext.deploy import ARTEFACT_FILE, load_tensors
-from rllib_ext.layers import mlp
+from rllib_ext.layers import graph_propagate, mlp
 
 #: ``weights.architecture.kind`` of this network.
 KIND = "maintenance-actor"
@@ -62,6 +67,8 @@ def architecture(actor: nn.Module, edge_index: np.ndarray) -> dict[str, Any]:
             "attention_temperature": float(settings.attention_temperature),
             "edge_index": np.asarray(edge_index, dtype=np.int64).reshape(2, -1).tolist(),
         }
+    if actor.actor_type == "graph":
+        arch["graph_rounds"] = int(settings.graph_rounds)
     return arch
 
 
@@ -88,8 +95,8 @@ class WeightsActor(nn.Module):
         ):
             raise ConfigError(f"{where}.actor_hidden: expected a list of widths, got {hidden!r}")
         self.actor_type = arch.get("actor")
-        if self.actor_type not in ("local", "comm"):
-            raise ConfigError(f"{where}.actor: {self.actor_type!r} is not 'local' or 'comm'")
+        if self.actor_type not in ("local", "comm", "graph"):
+            raise ConfigError(f"{where}.actor: {self.actor_type!r} is not 'local', 'comm' or 'graph'")
         self.use_lstm = arch.get("use_lstm") is True
         self.actor_encoder = mlp([obs_dim, *hidden])
         feat = hidden[-1]
@@ -109,6 +116,10 @@ class WeightsActor(nn.Module):
             width = self.heads * self.head_dim
             self.attention = nn.ModuleDict({k: nn.Linear(feat, width, bias=False) for k in ("q", "k", "v")})
             feat += width
+        if self.actor_type == "graph":
+            rounds = _int(arch, "graph_rounds", where, maximum=4)
+            self.graph_layers = nn.ModuleList(nn.Linear(feat, feat) for _ in range(rounds))
+            feat *= 2
         if self.use_lstm:
             self.lstm_cell_size = _int(arch, "lstm_cell_size", where)
             self.actor_lstm = nn.LSTM(
@@ -137,8 +148,16 @@ class WeightsActor(nn.Module):
         state: torch.Tensor | None = None,
         h: torch.Tensor | None = None,
         c: torch.Tensor | None = None,
+        edge_index: torch.Tensor | None = None,
     ):
         x = self.actor_encoder(obs)
+        if self.actor_type == "graph":
+            if edge_index is None:
+                raise ValueError("the graph actor needs the network graph (edge_index)")
+            g = x
+            for layer in self.graph_layers:
+                g = torch.relu(graph_propagate(layer(g), edge_index))
+            x = torch.cat([x, g], dim=-1)
         if self.actor_type == "comm":
             if state is None:
                 raise ValueError("the comm actor needs the network state")
@@ -192,8 +211,18 @@ class WeightsModule:
             shape = (batch, 2, self.actor.lstm_cell_size)
             self._state = (torch.zeros(shape), torch.zeros(shape))
 
-    def logits(self, obs: np.ndarray, state: np.ndarray | None = None) -> np.ndarray:
+    def logits(
+        self, obs: np.ndarray, state: np.ndarray | None = None, edge_index: np.ndarray | None = None
+    ) -> np.ndarray:
         obs_t = torch.as_tensor(np.asarray(obs, dtype=np.float32))
+        if self.actor.actor_type == "graph":
+            if edge_index is None:
+                raise ValueError(f"module {self.module_id!r} needs the network graph (actor: graph)")
+            edges = torch.as_tensor(np.asarray(edge_index, dtype=np.int64).reshape(2, -1))
+            if edges.numel() and (int(edges.min()) < 0 or int(edges.max()) >= obs_t.shape[0]):
+                raise ValueError(f"edge_index names a node outside 0..{obs_t.shape[0] - 1}")
+            with torch.no_grad():
+                return self.actor(obs_t, edge_index=edges).numpy()
         state_t = None
         if self.actor.actor_type == "comm":
             if state is None:
