@@ -45,7 +45,7 @@ class ModulePolicy:
         n = layout["obs"].shape[0]
         batch: dict[str, Any] = {}
         if self.graph:  # the whole network as one joint row, with this network's graph
-            edges = torch.from_numpy(np.asarray(core.edge_index, dtype=np.int64))
+            edges = torch.from_numpy(np.array(core.edge_index, dtype=np.int64))
             batch[Columns.OBS] = {"obs": obs.unsqueeze(0), "edge_index": edges, "_joint": True}
         elif self.use_lstm:
             if core.t == 0 or self._state is None:

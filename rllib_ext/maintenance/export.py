@@ -107,7 +107,7 @@ def export(checkpoint: str | Path, experiment, out: Path, onnx: bool | None = No
         example.append(layout["state"].contiguous())
         names_in.append("state")
     if graph:
-        example.append(torch.from_numpy(np.asarray(core.edge_index, dtype=np.int64)))
+        example.append(torch.from_numpy(np.array(core.edge_index, dtype=np.int64)))
         names_in.append("edge_index")
     recurrent_spec = None
     if recurrent:
