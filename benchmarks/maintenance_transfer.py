@@ -1,18 +1,21 @@
 """Issue 19: one trained maintenance actor on networks it never saw (the transfer table).
 
-Takes finished sweeps of an id-free, parameter-shared local actor, each labelled
-with the network it was trained on (``star-9=`` for
+Takes finished sweeps of an id-free, parameter-shared actor, each labelled with
+the network it was trained on and, optionally, a row tag (``star-9=`` for
 ``coopmarl tune tune_configs/maintenance/transfer_star.yaml``, ``tree-100=`` for
-``transfer_tree100.yaml``), exports each trial's last checkpoint and runs the exported actor without Ray on every target
-network, beside the preventive and corrective heuristics on the same episode
-seeds. Crews scale with the network at the thesis's ratio (2 crews per 9 assets).
+``transfer_tree100_whole.yaml``, ``star-9+graph=`` for the graph-aware actor of
+``transfer_star_graph.yaml``). Sweeps with one label form one table row; when a label has
+several training runs, one is chosen on validation episodes. Each trial's last checkpoint
+is exported and the exported actor runs without Ray on every target network, beside the
+preventive and corrective heuristics on the same episode seeds. Crews scale with the
+network at the thesis's ratio (2 crews per 9 assets).
 
-    .venv/bin/python benchmarks/maintenance_transfer.py run star-9=EXPERIMENT_DIR [tree-100=DIR ...] [--episodes 50]
+    .venv/bin/python benchmarks/maintenance_transfer.py run star-9=EXPERIMENT_DIR [tree-100=DIR star-9+graph=DIR ...] [--episodes 50]
     .venv/bin/python benchmarks/maintenance_transfer.py report [--check]
 
 ``run`` writes ``docs/results/maintenance_transfer/raw.json`` (every episode of
 every policy on every target, per training network and seed) and the exported
-actors under ``artefacts/<trained-on>/seed<N>/``; ``report`` rewrites the table in
+actors under ``artefacts/<label>/seed<N>/``; ``report`` rewrites the table in
 ``docs/results/maintenance_transfer.md`` from it (``--check``: exit 1 when the
 page disagrees with the raw data, used by tests/test_regenerate_results.py).
 """
@@ -70,6 +73,8 @@ def targets() -> dict[str, dict]:
 
 
 def run(sources: list[tuple[str, Path]], episodes: int) -> None:
+    import yaml
+
     from envs.common.config import from_mapping
     from envs.common.stats import episode_seeds
     from envs.maintenance import MaintenanceConfig, MaintenanceCore
@@ -79,10 +84,12 @@ def run(sources: list[tuple[str, Path]], episodes: int) -> None:
     from rllib_ext.maintenance.deploy import ExportedPolicy
 
     trials = []
-    for trained_on, exp_dir in sources:
+    for label, exp_dir in sources:
+        trained_on = network_of(label)
         found = sorted(exp_dir.glob("*/params.json"))
         if not found:
             raise SystemExit(f"{exp_dir}: no trials (params.json) found")
+        setup = yaml.safe_load((exp_dir / "coopmarl_experiment.yaml").read_text())
         for params in found:
             grid = json.loads(params.read_text())["grid"]
             seed = grid["training.seed"]
@@ -94,6 +101,9 @@ def run(sources: list[tuple[str, Path]], episodes: int) -> None:
             trials.append(
                 {
                     "trained_on": trained_on,
+                    "row": label,
+                    "actor": (setup.get("model") or {}).get("actor", "local"),
+                    "sampler": (setup.get("training") or {}).get("sampler", "rllib"),
                     "experiment": exp_dir.name,
                     # one training run = an experiment and its grid point without the seed
                     "run": exp_dir.name + "".join(f" {k}={v}" for k, v in sorted(knobs.items())),
@@ -113,25 +123,26 @@ def run(sources: list[tuple[str, Path]], episodes: int) -> None:
     if (DATA / "artefacts").exists():
         shutil.rmtree(DATA / "artefacts")
     for trial in trials:  # committed beside the data: `coopmarl infer` runs them on any id-free network
-        art = DATA / "artefacts" / trial["trained_on"] / f"seed{trial['seed']}"
+        art = DATA / "artefacts" / trial["row"] / f"seed{trial['seed']}"
         export(trial["checkpoint"], art)
-        artefacts[(trial["trained_on"], trial["seed"])] = art
+        artefacts[(trial["row"], trial["seed"])] = art
     for name, spec in targets().items():
         config = from_mapping(MaintenanceConfig, spec, prefix="env.config")
         core = MaintenanceCore(config)
         start = time.perf_counter()
         policies = [("preventive", None, None, preventive), ("corrective", None, None, corrective)]
         policies += [
-            ("learned", on, s, ExportedPolicy(a, num_assets=config.num_assets)) for (on, s), a in artefacts.items()
+            ("learned", row, s, ExportedPolicy(a, num_assets=config.num_assets)) for (row, s), a in artefacts.items()
         ]
-        for label, trained_on, train_seed, policy in policies:
+        for label, row, train_seed, policy in policies:
             for episode_seed in seeds:
                 m = run_episode(core, policy, episode_seed).metrics()
                 records.append(
                     {
                         "target": name,
                         "policy": label,
-                        "trained_on": trained_on,
+                        "trained_on": network_of(row) if row else None,
+                        "row": row,
                         "train_seed": train_seed,
                         "episode_seed": int(episode_seed),
                         **{k: float(m[k]) for k in METRICS},
@@ -158,11 +169,22 @@ def run(sources: list[tuple[str, Path]], episodes: int) -> None:
     print(f"wrote {RAW} ({len(records)} episodes)", file=sys.stderr)
 
 
-def choose_on_validation(trials: list[dict]) -> dict:
-    """Mark each trial ``chosen``: per training network, the run (all its seeds) with the best mean
-    validation availability among runs at no more visits than preventive, else the best availability.
+def network_of(label: str) -> str:
+    """The network a row label names: ``star-9+graph`` -> ``star-9``."""
+    return label.partition("+")[0]
 
-    A network with one run keeps it without validation. Validation episodes (``VAL_SEED``) are never
+
+def row_of(item: dict) -> str:
+    """A trial's or record's row label (raw data written before row labels: its training network)."""
+    return item.get("row") or item["trained_on"]
+
+
+def choose_on_validation(trials: list[dict]) -> dict:
+    """Mark each trial ``chosen``: per row label, the run (all its seeds) with the best mean
+    validation availability on its training network among runs at no more visits than preventive,
+    else the best availability.
+
+    A label with one run keeps it without validation. Validation episodes (``VAL_SEED``) are never
     used for the table.
     """
     import tempfile
@@ -177,14 +199,14 @@ def choose_on_validation(trials: list[dict]) -> dict:
 
     out: dict = {"episodes": VAL_EPISODES, "seed": VAL_SEED, "networks": {}}
     seeds = episode_seeds(VAL_SEED, VAL_EPISODES)
-    for on in dict.fromkeys(t["trained_on"] for t in trials):
-        mine = [t for t in trials if t["trained_on"] == on]
+    for label in dict.fromkeys(t["row"] for t in trials):
+        mine = [t for t in trials if t["row"] == label]
         runs = list(dict.fromkeys(t["run"] for t in mine))
         if len(runs) == 1:
             for t in mine:
                 t["chosen"] = True
             continue
-        config = from_mapping(MaintenanceConfig, targets()[on], prefix="env.config")
+        config = from_mapping(MaintenanceConfig, targets()[network_of(label)], prefix="env.config")
         core = MaintenanceCore(config)
         prev = [run_episode(core, preventive, s).metrics() for s in seeds]
         result = {"preventive": {k: sum(m[k] for m in prev) / len(prev) for k in METRICS}, "runs": {}}
@@ -209,8 +231,8 @@ def choose_on_validation(trials: list[dict]) -> dict:
         result["chosen_among"] = "runs at no more visits than preventive" if feasible else "all runs (none feasible)"
         for t in mine:
             t["chosen"] = t["run"] == result["chosen"]
-        out["networks"][on] = result
-        print(f"{on}: chose {result['chosen']!r} on validation", file=sys.stderr)
+        out["networks"][label] = result
+        print(f"{label}: chose {result['chosen']!r} on validation", file=sys.stderr)
     return out
 
 
@@ -220,7 +242,8 @@ def validation_table(raw: dict) -> str:
         v = raw["validation"]
         lines += [
             "",
-            f"Validation on {on} ({v['episodes']} episodes, seeds from {v['seed']}; chosen among "
+            f"Validation on {network_of(on)} for the row trained on {on} ({v['episodes']} episodes, seeds from "
+            f"{v['seed']}; chosen among "
             f"{result['chosen_among']}): mean of the seeds' availability / visits per step.",
             "",
             "| training run | availability | visits per step | per seed (availability) | chosen |",
@@ -247,6 +270,30 @@ def _mean_ci(values: list[float]) -> tuple[float, float]:
     return mean, 1.96 * math.sqrt(var / n)
 
 
+def row_title(raw: dict, label: str) -> str:
+    """``trained on star-9`` / ``trained on star-9 (graph actor)`` for a row label."""
+    actors = {t.get("actor", "local") for t in raw["trials"] if row_of(t) == label}
+    tag = label.partition("+")[2]
+    if "graph" in actors:
+        return f"trained on {network_of(label)} (graph actor)"
+    return f"trained on {network_of(label)}" + (f" [{tag}]" if tag else "")
+
+
+def pooled(raw: dict, label: str, target: str) -> tuple[list[float], list[float]]:
+    """Per training seed of row ``label``: mean availability and visits per step on ``target``."""
+    seeds = sorted({t["seed"] for t in raw["trials"] if row_of(t) == label})
+    avail, visits = [], []
+    for seed in seeds:
+        rows = [
+            r
+            for r in raw["records"]
+            if r["target"] == target and r["policy"] == "learned" and row_of(r) == label and r["train_seed"] == seed
+        ]
+        avail.append(_mean_ci([r["availability"] for r in rows])[0])
+        visits.append(_mean_ci([r["maintenance_frequency"] for r in rows])[0])
+    return avail, visits
+
+
 def table(raw: dict) -> str:
     records = raw["records"]
     names = list(raw["targets"])
@@ -263,45 +310,76 @@ def table(raw: dict) -> str:
     for label in ("preventive", "corrective"):
         cells = [cell([r for r in records if r["target"] == n and r["policy"] == label]) for n in names]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
-    sources = list(dict.fromkeys(t["trained_on"] for t in raw["trials"]))
-    for on in sources:
-        seeds = sorted({t["seed"] for t in raw["trials"] if t["trained_on"] == on})
-        chosen = raw.get("validation", {}).get("networks", {}).get(on, {}).get("chosen")
+    labels = list(dict.fromkeys(row_of(t) for t in raw["trials"]))
+    for label in labels:
+        title = row_title(raw, label)
+        seeds = sorted({t["seed"] for t in raw["trials"] if row_of(t) == label})
+        chosen = raw.get("validation", {}).get("networks", {}).get(label, {}).get("chosen")
         run_note = f" [{chosen}, chosen on validation]" if chosen else ""
 
-        def learned(n: str, seed: int, on: str = on) -> list[dict]:
+        def learned(n: str, seed: int, label: str = label) -> list[dict]:
             return [
                 r
                 for r in records
-                if r["target"] == n and r["policy"] == "learned" and r["trained_on"] == on and r["train_seed"] == seed
+                if r["target"] == n and r["policy"] == "learned" and row_of(r) == label and r["train_seed"] == seed
             ]
 
         for seed in seeds:
-            lines.append(
-                f"| trained on {on}, seed {seed} | " + " | ".join(cell(learned(n, seed)) for n in names) + " |"
-            )
-        pooled, wins = [], []
+            lines.append(f"| {title}, seed {seed} | " + " | ".join(cell(learned(n, seed)) for n in names) + " |")
+        cells, wins = [], []
         for n in names:
-            per_seed = [_mean_ci([r["availability"] for r in learned(n, seed)])[0] for seed in seeds]
-            visits = [_mean_ci([r["maintenance_frequency"] for r in learned(n, seed)])[0] for seed in seeds]
+            per_seed, visits = pooled(raw, label, n)
             a, a_ci = _mean_ci(per_seed)
             prev = [r for r in records if r["target"] == n and r["policy"] == "preventive"]
             prev_a = _mean_ci([r["availability"] for r in prev])[0]
             prev_f = _mean_ci([r["maintenance_frequency"] for r in prev])[0]
             # the issue's bar: more availability than preventive at no more maintenance than preventive's
             wins.append(sum(p > prev_a and f <= prev_f for p, f in zip(per_seed, visits)))
-            pooled.append(f"**{a:.4f} ± {a_ci:.4f}**" if n == on else f"{a:.4f} ± {a_ci:.4f}")
+            cells.append(f"**{a:.4f} ± {a_ci:.4f}**" if n == label else f"{a:.4f} ± {a_ci:.4f}")
         lines.append(
-            f"| trained on {on}{run_note}: {len(seeds)} seeds (mean ± 95 % CI of seed means) | "
-            + " | ".join(pooled)
-            + " |"
+            f"| {title}{run_note}: {len(seeds)} seeds (mean ± 95 % CI of seed means) | " + " | ".join(cells) + " |"
         )
         lines.append(
-            f"| trained on {on}: seeds beating preventive (availability, at no more visits) | "
+            f"| {title}: seeds beating preventive (availability, at no more visits) | "
             + " | ".join(f"{w}/{len(seeds)}" for w in wins)
             + " |"
         )
+    lines += summary_rows(raw, labels, names)
     return "\n".join(lines) + "\n"
+
+
+def summary_rows(raw: dict, labels: list[str], names: list[str]) -> list[str]:
+    """The target-trained reference per column (the row trained on that very network, when there is
+    one), and for each graph-actor row the share of the gap between the local actor trained on the
+    same network and that reference which the graph actor closes: ``(graph - local) / (target - local)``
+    on seed-mean availability (- where there is no reference or no gap)."""
+
+    def mean(label: str, n: str) -> float:
+        return _mean_ci(pooled(raw, label, n)[0])[0]
+
+    lines = [
+        "| trained on the column's network (the target-trained reference) | "
+        + " | ".join(f"{mean(n, n):.4f}" if n in labels else "–" for n in names)
+        + " |"
+    ]
+    for label in labels:
+        if not any(t.get("actor") == "graph" for t in raw["trials"] if row_of(t) == label):
+            continue
+        local = network_of(label)
+        if local not in labels:
+            continue
+        cells = []
+        for n in names:
+            if n not in labels or n == local:
+                cells.append("–")
+                continue
+            gap = mean(n, n) - mean(local, n)
+            cells.append(f"{(mean(label, n) - mean(local, n)) / gap:+.2f}" if gap > 0 else "– (no gap)")
+        lines.append(
+            f"| {row_title(raw, label)}: share of the gap from the local actor trained on {local} to the "
+            f"target-trained reference that it closes | " + " | ".join(cells) + " |"
+        )
+    return lines
 
 
 def report(check: bool) -> int:
@@ -317,8 +395,9 @@ def main() -> int:
     p.add_argument(
         "sources",
         nargs="+",
-        metavar="TRAINED_ON=EXPERIMENT_DIR",
-        help="a finished sweep labelled by the network it was trained on, e.g. star-9=results/transfer_star",
+        metavar="TRAINED_ON[+TAG]=EXPERIMENT_DIR",
+        help="a finished sweep labelled by the network it was trained on and an optional row tag, "
+        "e.g. star-9=results/transfer_star star-9+graph=results/transfer_star_graph",
     )
     p.add_argument("--episodes", type=int, default=20, help="evaluation episodes per policy and target")
     p = sub.add_parser("report", help="rewrite the table of docs/results/maintenance_transfer.md from raw.json")
@@ -328,8 +407,8 @@ def main() -> int:
         sources = []
         for item in args.sources:
             label, sep, path = item.partition("=")
-            if not sep or label not in targets():
-                parser.error(f"{item!r}: give TRAINED_ON=EXPERIMENT_DIR with TRAINED_ON one of {list(targets())}")
+            if not sep or network_of(label) not in targets():
+                parser.error(f"{item!r}: give TRAINED_ON[+TAG]=EXPERIMENT_DIR with TRAINED_ON one of {list(targets())}")
             sources.append((label, Path(path)))
         run(sources, args.episodes)
         return 0

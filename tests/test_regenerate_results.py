@@ -24,7 +24,8 @@ def test_regenerate_maintenance_transfer_table_from_raw_data():
 
 
 def test_committed_transfer_artefacts_reproduce_their_raw_episodes():
-    """The raw data are what the committed actors do: rerun seed 0's artefact on two targets, first 3 episodes."""
+    """The raw data are what the committed actors do: rerun seed 0's artefact of the local and the
+    graph-aware actor trained on the star on two targets, first 3 episodes."""
     import json
 
     import pytest
@@ -35,22 +36,21 @@ def test_committed_transfer_artefacts_reproduce_their_raw_episodes():
 
     data = REPO / "docs" / "results" / "maintenance_transfer"
     raw = json.loads((data / "raw.json").read_text())
-    for target in ("tree-100", "mesh-50"):
-        config = from_mapping(MaintenanceConfig, raw["targets"][target], prefix="env.config")
-        result = infer(
-            data / "artefacts" / "star-9" / "seed0", "maintenance", config, episodes=3, seed=raw["eval_seed"]
-        )
-        episodes = [
-            r
-            for r in raw["records"]
-            if r["target"] == target
-            and r["policy"] == "learned"
-            and r["trained_on"] == "star-9"
-            and r["train_seed"] == 0
-        ][:3]
-        for name in ("availability", "maintenance_frequency"):
-            expected = sum(r[name] for r in episodes) / 3
-            assert result["metrics"][name]["mean"] == pytest.approx(expected, rel=1e-9), (target, name)
+    rows = {t.get("row", t["trained_on"]) for t in raw["trials"]}
+    assert {"star-9", "star-9+graph"} <= rows, rows
+    for row in ("star-9", "star-9+graph"):
+        for target in ("tree-100", "mesh-50"):
+            config = from_mapping(MaintenanceConfig, raw["targets"][target], prefix="env.config")
+            result = infer(data / "artefacts" / row / "seed0", "maintenance", config, episodes=3, seed=raw["eval_seed"])
+            episodes = [
+                r
+                for r in raw["records"]
+                if r["target"] == target and r["policy"] == "learned" and r["row"] == row and r["train_seed"] == 0
+            ][:3]
+            assert len(episodes) == 3
+            for name in ("availability", "maintenance_frequency"):
+                expected = sum(r[name] for r in episodes) / 3
+                assert result["metrics"][name]["mean"] == pytest.approx(expected, rel=1e-9), (row, target, name)
 
 
 def test_regenerate_referential_pbt_tables_from_raw_data():
