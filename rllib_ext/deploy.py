@@ -292,7 +292,7 @@ def infer(
         if meta.get("weights_only") is not True:
             raise ConfigError(
                 f"--weights-only: this {exported_for} artefact has no plain-tensor weights "
-                f"(only maintenance exports write them so far); run it without --weights-only"
+                f"(only maintenance and binpack exports write them so far); run it without --weights-only"
             )
         options["weights_only"] = True
     import torch

@@ -11,6 +11,11 @@ Two modes (``policy.json``'s ``action_selection.mode`` is the default,
 ``network``  the network alone, argmax of the masked logits (``evaluate``'s
              ``policy_head``).
 
+``weights_only`` (``coopmarl infer --weights-only``): the network is rebuilt
+from its plain tensors and JSON architecture (:mod:`rllib_ext.binpack.weights`)
+instead of loading the TorchScript program; the same games, no code from the
+artefact runs.
+
 Imports only the standard library, numpy, torch, ``envs``, :mod:`rllib_ext.deploy`
 and this wing's Ray-free modules.
 """
@@ -27,6 +32,7 @@ from envs.binpack import BinPackConfig
 from envs.common.config import ConfigError, from_mapping
 from envs.common.stats import episode_seeds, summarise
 from rllib_ext.binpack.policy import MODES, EvaluationSearch, greedy_actions, network_games, search_games
+from rllib_ext.binpack.weights import load_network
 from rllib_ext.deploy import ARTEFACT_FILE, ExportedModule, read_metadata
 
 MODULE_ID = "default_policy"
@@ -35,9 +41,12 @@ LAYOUT_FIELDS = ("num_items", "bin_height", "bin_width")
 
 
 class ExportedPolicyValue:
-    """The exported network as a callable ``(observations, action_mask) -> (logits, value)`` (torch tensors)."""
+    """The exported network as a callable ``(observations, action_mask) -> (logits, value)`` (torch tensors).
 
-    def __init__(self, out_dir: str | Path, meta: dict[str, Any] | None = None):
+    ``program``: the TorchScript program, or with ``weights_only`` the network rebuilt from the
+    plain tensors (:func:`rllib_ext.binpack.weights.load_network`); ``loaded_from`` says which."""
+
+    def __init__(self, out_dir: str | Path, meta: dict[str, Any] | None = None, weights_only: bool = False):
         self.out_dir = Path(out_dir)
         self.meta = read_metadata(self.out_dir) if meta is None else meta
         spec = self.meta.get("modules", {}).get(MODULE_ID)
@@ -48,7 +57,12 @@ class ExportedPolicyValue:
                 f"{self.out_dir / ARTEFACT_FILE}: modules.{MODULE_ID} is not a policy-value network "
                 f"(inputs {spec.get('inputs')}, outputs {spec.get('outputs')})"
             )
-        self.program = ExportedModule(self.out_dir, MODULE_ID, spec).program
+        self.loaded_from = "weights" if weights_only else "torchscript"
+        self.program: Any
+        if weights_only:
+            self.program = load_network(self.out_dir, spec, MODULE_ID, self.meta["env"]["config"])
+        else:
+            self.program = ExportedModule(self.out_dir, MODULE_ID, spec).program
 
     def __call__(self, observations: torch.Tensor, action_mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return self.program(observations, action_mask)
@@ -73,9 +87,17 @@ def check_env_matches(meta: dict[str, Any], env_config: BinPackConfig) -> None:
 
 
 def infer(
-    meta: dict[str, Any], out_dir: Path, env_config, episodes: int, seed: int, progress=None, mode: str | None = None
+    meta: dict[str, Any],
+    out_dir: Path,
+    env_config,
+    episodes: int,
+    seed: int,
+    progress=None,
+    mode: str | None = None,
+    weights_only: bool = False,
 ) -> dict[str, Any]:
-    """The ``infer`` hook: play ``episodes`` seeded instances with the artefact (no Ray)."""
+    """The ``infer`` hook: play ``episodes`` seeded instances with the artefact (no Ray; with
+    ``weights_only`` no TorchScript either)."""
     where = Path(out_dir) / ARTEFACT_FILE
     selection = meta.get("action_selection")
     if not isinstance(selection, dict):
@@ -83,7 +105,7 @@ def infer(
     mode = mode if mode is not None else selection.get("mode")
     if mode not in MODES:
         raise ConfigError(f"{where}: action_selection.mode: {mode!r} is not one of {list(MODES)}")
-    net = ExportedPolicyValue(out_dir, meta)
+    net = ExportedPolicyValue(out_dir, meta, weights_only=weights_only)
     if env_config is None:
         env_config = from_mapping(BinPackConfig, meta["env"]["config"], prefix="env.config")
     check_env_matches(meta, env_config)
@@ -98,6 +120,7 @@ def infer(
     return {
         "policy": label,
         "mode": mode,
+        "loaded_from": net.loaded_from,
         "episodes": episodes,
         "seed": seed,
         "artefact": str(Path(out_dir)),

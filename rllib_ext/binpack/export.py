@@ -1,4 +1,4 @@
-"""The bin-packing wing's ``export`` hook: the whole policy-value network as TorchScript (+ ONNX).
+"""The bin-packing wing's ``export`` hook: the whole policy-value network as TorchScript (+ ONNX) and plain tensors.
 
 The artefact holds :class:`~rllib_ext.binpack.network.PolicyValueNet`, traced
 with ``torch.jit.trace`` on its flat signature ``(observations, action_mask)
@@ -7,7 +7,11 @@ acting policy, because the search that chooses every move values its leaves
 with it (thesis 3.1.2). The rule "no critic in the artefact" is about
 learner-only parts; this module has none (the EnvRunners hold the same network
 as the Learner), which :func:`rllib_ext.export.actor_only` confirms by
-dropping nothing.
+dropping nothing. The same network is also written as plain tensors
+(:func:`rllib_ext.export.save_weights`) with its JSON architecture
+(:func:`rllib_ext.binpack.weights.architecture`) in
+``modules.default_policy.weights``: what ``coopmarl infer --weights-only``
+loads, running no code from the artefact.
 
 ``policy.json`` also carries what ``coopmarl infer`` needs to replay
 ``coopmarl evaluate`` without the checkpoint: the simulator config, the
@@ -31,7 +35,8 @@ from rllib_ext.binpack.config import AlphaZeroSection
 from rllib_ext.binpack.evaluation import MODULE_ID, load_policy_value
 from rllib_ext.binpack.network import network_options
 from rllib_ext.binpack.policy import MODES, EvaluationSearch
-from rllib_ext.export import actor_only, maybe_onnx, save_torchscript, space_json
+from rllib_ext.binpack.weights import architecture
+from rllib_ext.export import actor_only, maybe_onnx, save_torchscript, save_weights, space_json
 
 INPUTS = ["observations", "action_mask"]
 OUTPUTS = ["logits", "value"]
@@ -59,6 +64,9 @@ def export(checkpoint: str | Path, experiment, out: Path, onnx: bool | None = No
         onnx_name = maybe_onnx(net, example, INPUTS, OUTPUTS, out / f"{MODULE_ID}.onnx", required=bool(onnx))
 
     shape = [env_config.num_items + 1, env_config.bin_height, env_config.bin_width]
+    # the same network as plain tensors + its architecture: `coopmarl infer --weights-only` runs no artefact code
+    weights = save_weights(net, out / MODULE_ID)
+    weights["architecture"] = architecture(net, shape)
     return {
         "env": {"name": experiment.env.name, "config": to_mapping(env_config)},
         "agents": ["default_agent"],
@@ -67,6 +75,7 @@ def export(checkpoint: str | Path, experiment, out: Path, onnx: bool | None = No
             MODULE_ID: {
                 "torchscript": ts_name,
                 "onnx": onnx_name,
+                "weights": weights,
                 "inputs": INPUTS,
                 "outputs": OUTPUTS,
                 "observation_space": space_json(actor.observation_space),
