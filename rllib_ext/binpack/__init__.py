@@ -12,6 +12,7 @@
 ``evaluation``     ``coopmarl evaluate`` beside HVRAA, Lego and plain MCTS
 ``export``         the policy-value network as TorchScript (+ ONNX) with the evaluation search settings
 ``deploy``         the Ray-free ``coopmarl infer`` of that artefact (search or network mode)
+``weights``        the network rebuilt from plain tensors + JSON architecture (``infer --weights-only``)
 ``plots``          packings beside HVRAA and the optimum; the heuristics drawn by ``coopmarl plot``
 =================  ==========================================================
 

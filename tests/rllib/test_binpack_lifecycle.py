@@ -83,7 +83,8 @@ def test_artefact_is_the_whole_network_with_the_evaluation_search(trained):
     from rllib_ext.checkpoints import load_experiment, load_module
 
     checkpoint, _, art = trained
-    assert sorted(p.name for p in art.iterdir()) == ["default_policy.pt", "policy.json"]  # onnx not installed
+    # onnx is not installed here; the plain tensors for --weights-only are .npz without safetensors
+    assert sorted(p.name for p in art.iterdir()) == ["default_policy.npz", "default_policy.pt", "policy.json"]
     meta = json.loads((art / "policy.json").read_text())
     spec = meta["modules"]["default_policy"]
     module = load_module(checkpoint, "default_policy")
