@@ -11,12 +11,15 @@ preventive and corrective heuristics on the same episode seeds. Crews scale with
 network at the thesis's ratio (2 crews per 9 assets).
 
     .venv/bin/python benchmarks/maintenance_transfer.py run star-9=EXPERIMENT_DIR [tree-100=DIR star-9+graph=DIR ...] [--episodes 50]
+    .venv/bin/python benchmarks/maintenance_transfer.py progress tree-1000=EXPERIMENT_DIR [--episodes 10]
     .venv/bin/python benchmarks/maintenance_transfer.py report [--check]
 
 ``run`` writes ``docs/results/maintenance_transfer/raw.json`` (every episode of
 every policy on every target, per training network and seed) and the exported
-actors under ``artefacts/<label>/seed<N>/``; ``report`` rewrites the table in
-``docs/results/maintenance_transfer.md`` from it (``--check``: exit 1 when the
+actors under ``artefacts/<label>/seed<N>/``; ``progress`` runs every kept checkpoint of a
+sweep greedily on its training network beside preventive (the training curve of the
+policy that would be deployed; ``progress.json`` and ``progress.png``); ``report`` rewrites
+the tables in ``docs/results/maintenance_transfer.md`` from them (``--check``: exit 1 when the
 page disagrees with the raw data, used by tests/test_regenerate_results.py).
 """
 
@@ -38,6 +41,9 @@ DATA = ROOT / "docs" / "results" / "maintenance_transfer"
 RAW = DATA / "raw.json"
 DOC = ROOT / "docs" / "results" / "maintenance_transfer.md"
 BEGIN, END = "<!-- table:begin -->", "<!-- table:end -->"
+PROGRESS = DATA / "progress.json"
+PROGRESS_PNG = DATA / "progress.png"
+PBEGIN, PEND = "<!-- progress:begin -->", "<!-- progress:end -->"
 EVAL_SEED = 10_000  # test episodes (the table): seeds never used in training or validation
 VAL_SEED = 20_000  # validation episodes: choosing between training runs of one network
 VAL_EPISODES = 20
@@ -382,10 +388,177 @@ def summary_rows(raw: dict, labels: list[str], names: list[str]) -> list[str]:
     return lines
 
 
+def checkpoint_iteration(checkpoint: Path, every: int) -> int:
+    """Tune numbers a trial's periodic checkpoints 0, 1, ...: checkpoint k holds iteration (k + 1) * every."""
+    return (int(checkpoint.name.rpartition("_")[2]) + 1) * every
+
+
+def progress(sources: list[tuple[str, Path]], episodes: int) -> None:
+    """Every kept checkpoint of each trial, exported and run greedily on ``episodes`` test episodes of its
+    training network, beside preventive on the same episodes; written to ``progress.json``."""
+    import tempfile
+
+    import yaml
+
+    from envs.common.config import from_mapping
+    from envs.common.stats import episode_seeds
+    from envs.maintenance import MaintenanceConfig, MaintenanceCore
+    from envs.maintenance.evaluation import run_episode
+    from envs.maintenance.heuristics import preventive
+    from rllib_ext.export import export
+    from rllib_ext.maintenance.deploy import ExportedPolicy
+
+    seeds = episode_seeds(EVAL_SEED, episodes)
+    out: dict = {"episodes": episodes, "eval_seed": EVAL_SEED, "runs": {}}
+    if PROGRESS.exists():
+        out["runs"] = json.loads(PROGRESS.read_text())["runs"]
+    for label, exp_dir in sources:
+        setup = yaml.safe_load((exp_dir / "coopmarl_experiment.yaml").read_text())
+        every = int(setup["training"]["checkpoint_every"])
+        network = network_of(label)
+        config = from_mapping(MaintenanceConfig, targets()[network], prefix="env.config")
+        core = MaintenanceCore(config)
+        prev = [run_episode(core, preventive, s).metrics() for s in seeds]
+        run: dict = {
+            "experiment": exp_dir.name,
+            "network": network,
+            "preventive": {k: [float(m[k]) for m in prev] for k in METRICS},
+            "trials": [],
+        }
+        for params in sorted(exp_dir.glob("*/params.json")):
+            rows = [json.loads(x) for x in (params.parent / "result.json").read_text().splitlines() if x.strip()]
+            by_iteration = {r["training_iteration"]: r for r in rows}
+            points = []
+            for checkpoint in sorted(params.parent.glob("checkpoint_*")):
+                iteration = checkpoint_iteration(checkpoint, every)
+                row = by_iteration.get(iteration)
+                if row is None:
+                    raise SystemExit(f"{checkpoint}: no result row for iteration {iteration}")
+                with tempfile.TemporaryDirectory() as tmp:
+                    export(checkpoint, Path(tmp) / "art")
+                    policy = ExportedPolicy(Path(tmp) / "art", num_assets=config.num_assets)
+                    start = time.perf_counter()
+                    ms = [run_episode(core, policy, s).metrics() for s in seeds]
+                    eval_s = time.perf_counter() - start
+                points.append(
+                    {
+                        "iteration": iteration,
+                        "time_total_s": float(row["time_total_s"]),
+                        "env_steps": int(row["num_env_steps_sampled_lifetime"]),
+                        "sampled_availability": float(row["env_runners"]["availability"]),
+                        "eval_seconds": eval_s,
+                        **{k: [float(m[k]) for m in ms] for k in METRICS},
+                    }
+                )
+                print(
+                    f"{label} {params.parent.name[:24]} it {iteration}: {sum(points[-1]['availability']) / episodes:.4f}",
+                    file=sys.stderr,
+                )
+            run["trials"].append(
+                {
+                    "trial": params.parent.name,
+                    "seed": json.loads(params.read_text())["grid"].get("training.seed"),
+                    "points": points,
+                }
+            )
+        out["runs"][label] = run
+    PROGRESS.write_text(json.dumps(out, indent=1))
+    print(f"wrote {PROGRESS}", file=sys.stderr)
+
+
+def progress_table(data: dict) -> str:
+    """Per run and seed: greedy availability / visits at each kept checkpoint, and the first one that beats
+    preventive on availability at no more visits (the issue's bar), with its training time."""
+    n = data["episodes"]
+    lines = [
+        f"Greedy policy at each kept checkpoint, {n} test episodes (seeds from {data['eval_seed']}), "
+        "availability / visits per step; **bold**: beats preventive on availability at no more visits.",
+        "",
+    ]
+    for run in data["runs"].values():
+        prev_a = sum(run["preventive"]["availability"]) / n
+        prev_f = sum(run["preventive"]["maintenance_frequency"]) / n
+        lines += [
+            f"{run['experiment']} (trained on {run['network']}; preventive {prev_a:.4f} / {prev_f:.2f}):",
+            "",
+            "| seed | iteration | episodes trained (100 steps) | training time (s) | greedy availability / visits "
+            "| sampled availability (training) |",
+            "|---|---|---|---|---|---|",
+        ]
+        firsts = []
+        for trial in run["trials"]:
+            first = None
+            for pt in trial["points"]:
+                a = sum(pt["availability"]) / n
+                f = sum(pt["maintenance_frequency"]) / n
+                beats = a > prev_a and f <= prev_f
+                if beats and first is None:
+                    first = pt
+                cell = f"{a:.4f} / {f:.2f}"
+                lines.append(
+                    f"| {trial['seed']} | {pt['iteration']} | {pt['env_steps'] // 100} | {pt['time_total_s']:.0f} | "
+                    + (f"**{cell}**" if beats else cell)
+                    + f" | {pt['sampled_availability']:.4f} |"
+                )
+            firsts.append((trial["seed"], first))
+        lines.append("")
+        for seed, first in firsts:
+            lines.append(
+                f"- seed {seed}: "
+                + (
+                    f"the first kept checkpoint that beats preventive is iteration {first['iteration']} "
+                    f"({first['env_steps'] // 100} episodes, {first['time_total_s']:.0f} s of training)"
+                    if first
+                    else "no kept checkpoint beats preventive at no more visits"
+                )
+            )
+        lines.append("")
+    return "\n".join(lines)
+
+
+def progress_figure(data: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = data["episodes"]
+    runs = list(data["runs"].values())
+    fig, axes = plt.subplots(1, len(runs), figsize=(5.5 * len(runs), 3.8), squeeze=False)
+    for ax, run in zip(axes[0], runs):
+        for trial in run["trials"]:
+            xs = [pt["time_total_s"] for pt in trial["points"]]
+            ax.plot(
+                xs, [sum(pt["availability"]) / n for pt in trial["points"]], "o-", label=f"greedy, seed {trial['seed']}"
+            )
+            ax.plot(
+                xs,
+                [pt["sampled_availability"] for pt in trial["points"]],
+                "x:",
+                label=f"sampled (training), seed {trial['seed']}",
+            )
+        ax.axhline(sum(run["preventive"]["availability"]) / n, color="k", ls="--", label="preventive")
+        ax.set_title(f"{run['experiment']} ({run['network']})")
+        ax.set_xlabel("training time (s, 2 cores)")
+        ax.set_ylabel("availability")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100, metadata={"Software": None})
+    plt.close(fig)
+
+
 def report(check: bool) -> int:
     raw = json.loads(RAW.read_text())
     body = f"{table(raw)}{validation_table(raw)}"
-    return rewrite_between(DOC, BEGIN, END, body, check, "run benchmarks/maintenance_transfer.py report")
+    status = rewrite_between(DOC, BEGIN, END, body, check, "run benchmarks/maintenance_transfer.py report")
+    if PROGRESS.exists():
+        data = json.loads(PROGRESS.read_text())
+        status |= rewrite_between(
+            DOC, PBEGIN, PEND, progress_table(data), check, "run benchmarks/maintenance_transfer.py report"
+        )
+        if not check:
+            progress_figure(data, PROGRESS_PNG)
+    return status
 
 
 def main() -> int:
@@ -400,17 +573,20 @@ def main() -> int:
         "e.g. star-9=results/transfer_star star-9+graph=results/transfer_star_graph",
     )
     p.add_argument("--episodes", type=int, default=20, help="evaluation episodes per policy and target")
+    p = sub.add_parser("progress", help="run every kept checkpoint of a sweep greedily beside preventive")
+    p.add_argument("sources", nargs="+", metavar="TRAINED_ON[+TAG]=EXPERIMENT_DIR")
+    p.add_argument("--episodes", type=int, default=10, help="test episodes per checkpoint")
     p = sub.add_parser("report", help="rewrite the table of docs/results/maintenance_transfer.md from raw.json")
     p.add_argument("--check", action="store_true", help="exit 1 if the page disagrees with the raw data")
     args = parser.parse_args()
-    if args.command == "run":
+    if args.command in ("run", "progress"):
         sources = []
         for item in args.sources:
             label, sep, path = item.partition("=")
             if not sep or network_of(label) not in targets():
                 parser.error(f"{item!r}: give TRAINED_ON[+TAG]=EXPERIMENT_DIR with TRAINED_ON one of {list(targets())}")
             sources.append((label, Path(path)))
-        run(sources, args.episodes)
+        (run if args.command == "run" else progress)(sources, args.episodes)
         return 0
     return report(args.check)
 

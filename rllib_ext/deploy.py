@@ -236,7 +236,7 @@ class ExportedModule:
             elif name == "edge_index":
                 if edge_index is None:
                     raise ValueError(f"module {self.module_id!r} needs the network graph (actor: graph)")
-                args.append(torch.as_tensor(np.asarray(edge_index, dtype=np.int64).reshape(2, -1)))
+                args.append(torch.as_tensor(np.array(edge_index, dtype=np.int64).reshape(2, -1)))
             elif name == "h":
                 args.append(self._state[0])
             elif name == "c":

@@ -218,7 +218,7 @@ class WeightsModule:
         if self.actor.actor_type == "graph":
             if edge_index is None:
                 raise ValueError(f"module {self.module_id!r} needs the network graph (actor: graph)")
-            edges = torch.as_tensor(np.asarray(edge_index, dtype=np.int64).reshape(2, -1))
+            edges = torch.as_tensor(np.array(edge_index, dtype=np.int64).reshape(2, -1))
             if edges.numel() and (int(edges.min()) < 0 or int(edges.max()) >= obs_t.shape[0]):
                 raise ValueError(f"edge_index names a node outside 0..{obs_t.shape[0] - 1}")
             with torch.no_grad():
