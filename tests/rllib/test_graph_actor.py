@@ -69,10 +69,11 @@ def test_graph_actor_artefact_runs_on_any_network_as_the_module_does(graph_check
     from ray.rllib.core.columns import Columns
 
     from envs.maintenance import MaintenanceCore
-    from rllib_ext.checkpoints import load_module
+    from rllib_ext.checkpoints import load_experiment, load_module
     from rllib_ext.deploy import infer
     from rllib_ext.export import export
     from rllib_ext.maintenance.deploy import ExportedPolicy
+    from rllib_ext.maintenance.evaluation import evaluate_maintenance
 
     art = tmp_path / "art"
     meta = export(graph_checkpoint, art)
@@ -98,7 +99,12 @@ def test_graph_actor_artefact_runs_on_any_network_as_the_module_does(graph_check
                 policy.logits(core.obs)
         result = infer(art, "maintenance", config, episodes=1, seed=3)
         assert (result["num_assets"], result["trained_num_assets"]) == (n, 9)
-        assert result["metrics"]["availability"]["n"] == 1
+        # `coopmarl evaluate CHECKPOINT --env` (the RLModule, handed this network's graph) plays the same episode
+        evaluated = evaluate_maintenance(
+            graph_checkpoint, load_experiment(graph_checkpoint), episodes=1, seed=3, heuristics=(), env_config=config
+        )
+        for name in ("availability", "maintenance_frequency"):
+            assert evaluated["metrics"][name]["mean"] == pytest.approx(result["metrics"][name]["mean"], rel=1e-12)
 
 
 def test_each_asset_hears_exactly_its_k_hop_neighbourhood(graph_checkpoint, tmp_path):
