@@ -6,6 +6,8 @@ The spine (:func:`rllib_ext.training.build_algorithm_config`) calls
 
 from __future__ import annotations
 
+import sys
+
 from ray.rllib.core.rl_module.rl_module import RLModuleSpec
 
 from envs.common.config import ConfigError, to_mapping
@@ -23,6 +25,34 @@ SHARED_MODULE = "shared"
 def shared_policy(agent_id, episode=None, **kwargs) -> str:
     """Every asset uses the one shared module (parameter sharing)."""
     return SHARED_MODULE
+
+
+#: Vector-sampler minibatches shorter than this many env steps get a warning (warn_tiny_minibatch).
+TINY_VECTOR_MINIBATCH = 16
+_warned: set[tuple[int, int]] = set()
+
+
+def warn_tiny_minibatch(algo, minibatch: int, num_assets: int) -> None:
+    """Say once per process that a per-agent minibatch became a few env steps on the vector sampler.
+
+    ``minibatch_size`` counts agent steps; the vector sampler trains on joint samples of N agents each, so
+    at N = 100 the default 400 is 4 env steps and ~100 gradient steps per 400-env-step batch. Every such run
+    we made collapsed to visiting every asset at every step (docs/results/maintenance_transfer.md);
+    ``minibatch_size: null`` (one step per batch) trained.
+    """
+    key = (minibatch, num_assets)
+    if key in _warned:
+        return
+    _warned.add(key)
+    steps = -(-algo.train_batch_size // minibatch)
+    print(
+        f"warning: algorithm.minibatch_size: {algo.minibatch_size} agent steps is {minibatch} env step(s) of "
+        f"{num_assets} assets on training.sampler: 'vector', about {steps} gradient steps per "
+        f"{algo.train_batch_size}-env-step batch; runs with this few env steps per minibatch collapsed to "
+        "visiting every asset (docs/results/maintenance_transfer.md). algorithm.minibatch_size: null takes "
+        "one step per batch",
+        file=sys.stderr,
+    )
 
 
 def model_config(experiment: exp_mod.Experiment) -> dict:
@@ -81,6 +111,8 @@ def build_config(experiment: exp_mod.Experiment):
     minibatch = algo.minibatch_size
     if vector and not joint and minibatch is not None:
         minibatch = max(1, -(-minibatch // env_config.num_assets))
+        if minibatch < TINY_VECTOR_MINIBATCH:
+            warn_tiny_minibatch(algo, minibatch, env_config.num_assets)
     apply_algorithm_section(config, algo, minibatch_size=minibatch)
     if vector and not joint:
         # per-agent semantics on joint samples: the A2C loss averages over assets, as the per-agent view does

@@ -179,3 +179,26 @@ def test_vector_runner_samples_as_a_remote_ray_actor_feeding_the_driver_learner(
     # weights reached the remote runner: the policy it samples with changed after the first update
     assert second["env_runners"]["weights_seq_no"] > first["env_runners"]["weights_seq_no"]
     assert 0.0 < second["env_runners"]["availability"] <= 1.0
+
+
+def test_a_minibatch_of_a_few_env_steps_on_the_vector_sampler_is_warned_about(capsys):
+    """minibatch_size counts agent steps: at N = 100 the default 400 is 4 env steps on the vector sampler,
+    ~100 gradient steps per batch (every such run collapsed); the builder says so on stderr, once."""
+    from rllib_ext.maintenance import builder
+
+    builder._warned.clear()
+    tree = ["env.config.topology=tree", "env.config.num_assets=100", "env.config.crew_limit=22"]
+    experiment = load_experiment(QUICKSTART, ["training.sampler=vector", *tree])
+    tr.build_algorithm_config(experiment)
+    tr.build_algorithm_config(experiment)
+    err = capsys.readouterr().err
+    assert err.count("warning: algorithm.minibatch_size: 400 agent steps is 4 env step(s) of 100 assets") == 1
+    assert "about 100 gradient steps per 400-env-step batch" in err
+    for overrides in (
+        ["training.sampler=vector", *tree, "algorithm.minibatch_size=null"],  # one step per batch
+        ["training.sampler=vector"],  # the star: 45 env steps
+        tree,  # the per-agent view: 400 agent steps are 400 module steps
+    ):
+        builder._warned.clear()
+        tr.build_algorithm_config(load_experiment(QUICKSTART, overrides))
+        assert "warning" not in capsys.readouterr().err, overrides
