@@ -388,9 +388,10 @@ def summary_rows(raw: dict, labels: list[str], names: list[str]) -> list[str]:
     return lines
 
 
-def checkpoint_iteration(checkpoint: Path, every: int) -> int:
-    """Tune numbers a trial's periodic checkpoints 0, 1, ...: checkpoint k holds iteration (k + 1) * every."""
-    return (int(checkpoint.name.rpartition("_")[2]) + 1) * every
+def checkpoint_iteration(checkpoint: Path, every: int, last: int) -> int:
+    """Tune numbers a trial's checkpoints 0, 1, ...: checkpoint k holds iteration (k + 1) * every, and the one
+    written at the end of a trial whose length is not a multiple of ``every`` holds its ``last`` iteration."""
+    return min((int(checkpoint.name.rpartition("_")[2]) + 1) * every, last)
 
 
 def progress(sources: list[tuple[str, Path]], episodes: int) -> None:
@@ -430,7 +431,7 @@ def progress(sources: list[tuple[str, Path]], episodes: int) -> None:
             by_iteration = {r["training_iteration"]: r for r in rows}
             points = []
             for checkpoint in sorted(params.parent.glob("checkpoint_*")):
-                iteration = checkpoint_iteration(checkpoint, every)
+                iteration = checkpoint_iteration(checkpoint, every, rows[-1]["training_iteration"])
                 row = by_iteration.get(iteration)
                 if row is None:
                     raise SystemExit(f"{checkpoint}: no result row for iteration {iteration}")
@@ -539,6 +540,7 @@ def progress_figure(data: dict, path: Path) -> None:
             )
         ax.axhline(sum(run["preventive"]["availability"]) / n, color="k", ls="--", label="preventive")
         ax.set_title(f"{run['experiment']} ({run['network']})")
+        ax.set_xlim(left=0)
         ax.set_xlabel("training time (s, 2 cores)")
         ax.set_ylabel("availability")
         ax.legend(fontsize=7)
