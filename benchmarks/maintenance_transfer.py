@@ -180,11 +180,6 @@ def network_of(label: str) -> str:
     return label.partition("+")[0]
 
 
-def row_of(item: dict) -> str:
-    """A trial's or record's row label (raw data written before row labels: its training network)."""
-    return item.get("row") or item["trained_on"]
-
-
 def choose_on_validation(trials: list[dict]) -> dict:
     """Mark each trial ``chosen``: per row label, the run (all its seeds) with the best mean
     validation availability on its training network among runs at no more visits than preventive,
@@ -278,7 +273,7 @@ def _mean_ci(values: list[float]) -> tuple[float, float]:
 
 def row_title(raw: dict, label: str) -> str:
     """``trained on star-9`` / ``trained on star-9 (graph actor)`` for a row label."""
-    actors = {t.get("actor", "local") for t in raw["trials"] if row_of(t) == label}
+    actors = {t.get("actor", "local") for t in raw["trials"] if t["row"] == label}
     tag = label.partition("+")[2]
     if "graph" in actors:
         return f"trained on {network_of(label)} (graph actor)"
@@ -287,13 +282,13 @@ def row_title(raw: dict, label: str) -> str:
 
 def pooled(raw: dict, label: str, target: str) -> tuple[list[float], list[float]]:
     """Per training seed of row ``label``: mean availability and visits per step on ``target``."""
-    seeds = sorted({t["seed"] for t in raw["trials"] if row_of(t) == label})
+    seeds = sorted({t["seed"] for t in raw["trials"] if t["row"] == label})
     avail, visits = [], []
     for seed in seeds:
         rows = [
             r
             for r in raw["records"]
-            if r["target"] == target and r["policy"] == "learned" and row_of(r) == label and r["train_seed"] == seed
+            if r["target"] == target and r["policy"] == "learned" and r["row"] == label and r["train_seed"] == seed
         ]
         avail.append(_mean_ci([r["availability"] for r in rows])[0])
         visits.append(_mean_ci([r["maintenance_frequency"] for r in rows])[0])
@@ -316,10 +311,10 @@ def table(raw: dict) -> str:
     for label in ("preventive", "corrective"):
         cells = [cell([r for r in records if r["target"] == n and r["policy"] == label]) for n in names]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
-    labels = list(dict.fromkeys(row_of(t) for t in raw["trials"]))
+    labels = list(dict.fromkeys(t["row"] for t in raw["trials"]))
     for label in labels:
         title = row_title(raw, label)
-        seeds = sorted({t["seed"] for t in raw["trials"] if row_of(t) == label})
+        seeds = sorted({t["seed"] for t in raw["trials"] if t["row"] == label})
         chosen = raw.get("validation", {}).get("networks", {}).get(label, {}).get("chosen")
         run_note = f" [{chosen}, chosen on validation]" if chosen else ""
 
@@ -327,7 +322,7 @@ def table(raw: dict) -> str:
             return [
                 r
                 for r in records
-                if r["target"] == n and r["policy"] == "learned" and row_of(r) == label and r["train_seed"] == seed
+                if r["target"] == n and r["policy"] == "learned" and r["row"] == label and r["train_seed"] == seed
             ]
 
         for seed in seeds:
@@ -369,7 +364,7 @@ def summary_rows(raw: dict, labels: list[str], names: list[str]) -> list[str]:
         + " |"
     ]
     for label in labels:
-        if not any(t.get("actor") == "graph" for t in raw["trials"] if row_of(t) == label):
+        if not any(t.get("actor") == "graph" for t in raw["trials"] if t["row"] == label):
             continue
         local = network_of(label)
         if local not in labels:

@@ -152,6 +152,28 @@ def read_metadata(out_dir: str | Path) -> dict[str, Any]:
     return meta
 
 
+def fit_tensors(tensors: dict[str, np.ndarray], expected: dict[str, Any], where: str) -> dict[str, Any]:
+    """``tensors`` (from :func:`load_tensors`) as float32 torch tensors for ``load_state_dict``, or ConfigError
+    unless they have exactly the names, shapes and a float dtype of the ``expected`` state dict."""
+    import torch
+
+    missing = sorted(set(expected) - set(tensors))
+    extra = sorted(set(tensors) - set(expected))
+    if missing or extra:
+        raise ConfigError(
+            f"{where}.file: the tensors do not fit the architecture (missing {missing[:3]}, unexpected {extra[:3]})"
+        )
+    state = {}
+    for name, array in tensors.items():
+        if tuple(array.shape) != tuple(expected[name].shape) or array.dtype.kind != "f":
+            raise ConfigError(
+                f"{where}.file: tensor {name!r} has shape {tuple(array.shape)} dtype {array.dtype}, "
+                f"the architecture needs {tuple(expected[name].shape)} float"
+            )
+        state[name] = torch.from_numpy(np.ascontiguousarray(array, dtype=np.float32))
+    return state
+
+
 def load_tensors(out_dir: str | Path, weights: dict[str, Any], what: str) -> dict[str, np.ndarray]:
     """The plain tensors of a ``weights`` entry of ``policy.json`` (safetensors or a pickle-free ``.npz``)."""
     fmt = weights.get("format")

@@ -1,4 +1,5 @@
-"""Network pieces shared by the wings: plain MLPs, graph propagation and the one action-masking rule.
+"""Network pieces shared by the wings: plain MLPs, a residual conv block, graph propagation and the one
+action-masking rule.
 
 Masking (thesis 3.1.1, 4.5.2; docs/architecture.md): ``masked = logits +
 clamp(log(mask), min=MASK_LOGIT)``. A masked action's logit sits
@@ -22,6 +23,18 @@ def mlp(sizes: list[int]) -> nn.Sequential:
     for i in range(len(sizes) - 1):
         layers += [nn.Linear(sizes[i], sizes[i + 1]), nn.ReLU()]
     return nn.Sequential(*layers)
+
+
+class ResidualBlock(nn.Module):
+    """``x + conv1(relu(conv0(relu(x))))`` with 3x3 convolutions that keep the channels (IMPALA-style)."""
+
+    def __init__(self, channels: int):
+        super().__init__()
+        self.conv0 = nn.Conv2d(channels, channels, 3, padding=1)
+        self.conv1 = nn.Conv2d(channels, channels, 3, padding=1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x + self.conv1(torch.relu(self.conv0(torch.relu(x))))
 
 
 def mask_logits(logits: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:

@@ -39,22 +39,12 @@ from torch import nn
 
 from rllib_ext.binpack import policy
 from rllib_ext.binpack.config import AlphaZeroSection
-from rllib_ext.layers import mask_logits
+from rllib_ext.layers import ResidualBlock, mask_logits
 
 MASK_KEY = "action_mask"
 
 #: The section whose field defaults are the network's defaults (one set of defaults).
 _DEFAULTS = AlphaZeroSection()
-
-
-class ResidualBlock(nn.Module):
-    def __init__(self, channels: int):
-        super().__init__()
-        self.conv0 = nn.Conv2d(channels, channels, 3, padding=1)
-        self.conv1 = nn.Conv2d(channels, channels, 3, padding=1)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return x + self.conv1(torch.relu(self.conv0(torch.relu(x))))
 
 
 class PolicyValueNet(nn.Module):

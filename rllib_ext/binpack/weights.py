@@ -30,14 +30,13 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 from torch import nn
 
 from envs.binpack.config import MAX_BIN_SIDE, MAX_ITEMS
 from envs.common.config import ConfigError
-from rllib_ext.deploy import ARTEFACT_FILE, load_tensors
-from rllib_ext.layers import mask_logits
+from rllib_ext.deploy import ARTEFACT_FILE, fit_tensors, load_tensors
+from rllib_ext.layers import ResidualBlock, mask_logits
 from rllib_ext.sizes import MAX_LAYERS, MAX_WIDTH
 
 #: ``weights.architecture.kind`` of this network.
@@ -88,18 +87,6 @@ def _int(arch: Mapping[str, Any], key: str, where: str, minimum: int, maximum: i
     return value
 
 
-class _ResidualBlock(nn.Module):
-    """``x + conv1(relu(conv0(relu(x))))`` (the names of :class:`rllib_ext.binpack.network.ResidualBlock`)."""
-
-    def __init__(self, channels: int):
-        super().__init__()
-        self.conv0 = nn.Conv2d(channels, channels, 3, padding=1)
-        self.conv1 = nn.Conv2d(channels, channels, 3, padding=1)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return x + self.conv1(torch.relu(self.conv0(torch.relu(x))))
-
-
 class WeightsNetwork(nn.Module):
     """The policy-value network built from ``architecture`` alone (no RLlib, no TorchScript).
 
@@ -131,7 +118,7 @@ class WeightsNetwork(nn.Module):
         c_in, h, w = self.in_planes, self.height, self.width
         for c in channels:
             stages += [nn.Conv2d(c_in, c, 3, padding=1), nn.MaxPool2d(3, stride=2, padding=1)]
-            stages += [_ResidualBlock(c) for _ in range(blocks)]
+            stages += [ResidualBlock(c) for _ in range(blocks)]
             c_in, h, w = c, _stage_out(h), _stage_out(w)
         self.trunk = nn.Sequential(*stages)
         self.fc = nn.Linear(c_in * h * w, hidden)
@@ -184,20 +171,7 @@ def load_network(
         check_layout(network, env_config, f"{where}.architecture")
     tensors = load_tensors(out_dir, weights, where)
     expected = network.state_dict()
-    missing = sorted(set(expected) - set(tensors))
-    extra = sorted(set(tensors) - set(expected))
-    if missing or extra:
-        raise ConfigError(
-            f"{where}.file: the tensors do not fit the architecture (missing {missing[:3]}, unexpected {extra[:3]})"
-        )
-    state = {}
-    for name, array in tensors.items():
-        if tuple(array.shape) != tuple(expected[name].shape) or array.dtype.kind != "f":
-            raise ConfigError(
-                f"{where}.file: tensor {name!r} has shape {tuple(array.shape)} dtype {array.dtype}, "
-                f"the architecture needs {tuple(expected[name].shape)} float"
-            )
-        state[name] = torch.from_numpy(np.ascontiguousarray(array, dtype=np.float32))
+    state = fit_tensors(tensors, expected, where)
     network.load_state_dict(state, strict=True, assign=True)
     network.requires_grad_(False)
     return network.eval()

@@ -34,6 +34,7 @@ class ModulePolicy:
         self.use_lstm = bool(getattr(module, "use_lstm", False))
         self.comm = getattr(module, "actor_type", "local") == "comm"
         self.graph = getattr(module, "actor_type", "local") == "graph"
+        self._edges: torch.Tensor | None = None
         self.generator = torch.Generator().manual_seed(seed)
         self._state = None
 
@@ -44,9 +45,10 @@ class ModulePolicy:
             layout = {"obs": layout["obs"]}
         n = layout["obs"].shape[0]
         batch: dict[str, Any] = {}
-        if self.graph:  # the whole network as one joint row, with this network's graph
-            edges = torch.from_numpy(np.array(core.edge_index, dtype=np.int64))
-            batch[Columns.OBS] = {"obs": obs.unsqueeze(0), "edge_index": edges, "_joint": True}
+        if self.graph:  # the whole network as one joint row, with this network's (static) graph
+            if core.t == 0 or self._edges is None:
+                self._edges = torch.from_numpy(np.array(core.edge_index, dtype=np.int64))
+            batch[Columns.OBS] = {"obs": obs.unsqueeze(0), "edge_index": self._edges, "_joint": True}
         elif self.use_lstm:
             if core.t == 0 or self._state is None:
                 init = self.module.get_initial_state()

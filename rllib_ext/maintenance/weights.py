@@ -37,7 +37,7 @@ import torch
 from torch import nn
 
 from envs.common.config import ConfigError
-from rllib_ext.deploy import ARTEFACT_FILE, load_tensors
+from rllib_ext.deploy import ARTEFACT_FILE, fit_tensors, load_tensors
 from rllib_ext.layers import graph_propagate, mlp
 
 #: ``weights.architecture.kind`` of this network.
@@ -186,20 +186,7 @@ class WeightsModule:
         self.actor = WeightsActor(weights["architecture"], f"{where}.architecture")
         tensors = load_tensors(out_dir, weights, where)
         expected = self.actor.state_dict()
-        missing = sorted(set(expected) - set(tensors))
-        extra = sorted(set(tensors) - set(expected))
-        if missing or extra:
-            raise ConfigError(
-                f"{where}.file: the tensors do not fit the architecture (missing {missing[:3]}, unexpected {extra[:3]})"
-            )
-        state = {}
-        for name, array in tensors.items():
-            if tuple(array.shape) != tuple(expected[name].shape) or array.dtype.kind != "f":
-                raise ConfigError(
-                    f"{where}.file: tensor {name!r} has shape {tuple(array.shape)} dtype {array.dtype}, "
-                    f"the architecture needs {tuple(expected[name].shape)} float"
-                )
-            state[name] = torch.from_numpy(np.ascontiguousarray(array, dtype=np.float32))
+        state = fit_tensors(tensors, expected, where)
         self.actor.load_state_dict(state, strict=True)
         self.actor.eval()
         self.inputs = list(spec["inputs"])
