@@ -49,34 +49,43 @@ DOC = ROOT / "docs" / "results" / "maintenance_table36.md"
 BEGIN, END = "<!-- tables:begin -->", "<!-- tables:end -->"
 CONFIGS = ROOT / "tune_configs" / "maintenance"
 ONE = "tune.grid={model.critic: [convmaac], env.config.topology: [star], training.seed: [0]}"
-# name -> (config, --set overrides, in the table). The table's three sweeps first; then every other
+# name -> (config, --set overrides, the table row it fills or None). The table's sweeps first: our tuned
+# row (three sweeps) and the thesis's row (its architecture with the LSTMs and Table 3.5's rates; two
+# sweeps, no IAC: its local critic trains only on the stock per-agent EnvRunner). Then every other
 # run made for this table, reported beside it: the first attempt (9 minibatches of 400 agent steps per
 # batch, as the 1,000-episode runs had; stopped after its convMAAC trials collapsed), the three
 # single-trial diagnostics run on convMAAC / star / seed 0 to choose the table's setting, and IAC at
 # the thesis's IAC rates (star, seed 0).
-SWEEPS: dict[str, tuple[str, list[str], bool]] = {
-    "table36_3000": ("table36_3000.yaml", [], True),
-    "table36_3000_comm": ("table36_3000_comm.yaml", [], True),
-    "table36_3000_iac": ("table36_3000_iac.yaml", [], True),
-    "first_mb400": ("table36_3000.yaml", ["--set", "algorithm.minibatch_size=400"], False),
-    "diag_whole_batch": ("table36_3000.yaml", ["--set", ONE], False),
+SWEEPS: dict[str, tuple[str, list[str], str | None]] = {
+    "table36_3000": ("table36_3000.yaml", [], "ours"),
+    "table36_3000_comm": ("table36_3000_comm.yaml", [], "ours"),
+    "table36_3000_iac": ("table36_3000_iac.yaml", [], "ours"),
+    "table36_3000_thesis": ("table36_3000_thesis.yaml", [], "thesis"),
+    "table36_3000_thesis_comm": ("table36_3000_thesis_comm.yaml", [], "thesis"),
+    "first_mb400": ("table36_3000.yaml", ["--set", "algorithm.minibatch_size=400"], None),
+    "diag_whole_batch": ("table36_3000.yaml", ["--set", ONE], None),
     "diag_thesis_rates": (
         "table36_3000.yaml",
         ["--set", "algorithm.minibatch_size=400", "--set", "algorithm.actor_lr=1e-4"]
         + ["--set", "algorithm.critic_lr=5e-4", "--set", ONE],
-        False,
+        None,
     ),
     "diag_iac_thesis_rates": (
         "table36_3000_iac.yaml",
         ["--set", "algorithm.actor_lr=5e-5", "--set", "algorithm.critic_lr=5e-4", "--set", "algorithm.grad_clip=0.5"]
         + ["--set", ONE.replace("convmaac", "iac")],
-        False,
+        None,
     ),
     "diag_per_agent": (
         "table36_3000.yaml",
         ["--set", "algorithm.minibatch_size=400", "--set", "training.sampler=rllib", "--set", ONE],
-        False,
+        None,
     ),
+}
+# the table's rows: (label, what differs), in SWEEPS' order
+ROWS = {
+    "ours": "ours",
+    "thesis": "ours, thesis setup",
 }
 EVAL_SEED = 10_000  # test episodes: seeds never used in training
 VAL_SEED = 20_000  # validation episodes (the diagnostics' choice), never used for the table

@@ -19,6 +19,12 @@ and replaces the loop:
   ``SingleAgentEpisode`` in bulk when its episode ends or the fragment ends
   (continued, with the same episode id, in the next call).
 
+A stateful module (an LSTM actor) is run with a time axis of length 1 and every
+copy's state; each step's ``STATE_OUT`` is stored with the step, the state of a
+copy goes back to the module's initial state when its episode ends, and a chunk
+that continues an episode keeps the previous chunk's last step as a one-step
+lookback, so RLlib's learner connectors start its sequences from the right state.
+
 Each copy is one RLlib agent stream (the domain's joint view: the whole
 network of one copy is one observation), so the state is stored once per env
 step. Seeding follows the stock runner: copy ``k`` of the runner is reset
@@ -53,7 +59,20 @@ from rllib_ext import domains
 class _Segment:
     """One copy's current episode chunk, as lists of per-step arrays."""
 
-    __slots__ = ("id_", "t_started", "obs", "actions", "rewards", "logp", "dist_inputs", "ret", "length", "start")
+    __slots__ = (
+        "id_",
+        "t_started",
+        "obs",
+        "actions",
+        "rewards",
+        "logp",
+        "dist_inputs",
+        "state_out",
+        "lookback",
+        "ret",
+        "length",
+        "start",
+    )
 
     def __init__(
         self,
@@ -63,6 +82,7 @@ class _Segment:
         ret: float = 0.0,
         length: int = 0,
         start: float | None = None,
+        lookback: tuple | None = None,
     ):
         self.id_ = id_ or uuid.uuid4().hex
         self.t_started = t_started
@@ -71,27 +91,67 @@ class _Segment:
         self.rewards: list[float] = []
         self.logp: list[float] = []
         self.dist_inputs: list[np.ndarray] = []
+        self.state_out: list[dict[str, np.ndarray]] = []  # a stateful module's STATE_OUT after each step
+        # a continued chunk of a stateful module's episode: the previous chunk's last step, kept as
+        # a one-step lookback so RLlib's learner connector finds the state the chunk starts from
+        self.lookback = lookback
         self.ret, self.length = ret, length
         self.start = time.perf_counter() if start is None else start
+
+    def continuation(self) -> _Segment:
+        """The next chunk of this episode (same id), starting from its last observation."""
+        lookback = None
+        if self.state_out:
+            lookback = (
+                self.obs[-2],
+                self.actions[-1],
+                self.rewards[-1],
+                self.logp[-1],
+                self.dist_inputs[-1],
+                self.state_out[-1],
+            )
+        return _Segment(
+            self.obs[-1],
+            id_=self.id_,
+            t_started=self.t_started + len(self.actions),
+            ret=self.ret,
+            length=self.length,
+            start=self.start,
+            lookback=lookback,
+        )
 
     def episode(
         self, spaces: tuple[gym.Space, gym.Space], *, terminated: bool, truncated: bool, weights_seq_no: int
     ) -> SingleAgentEpisode:
-        n = len(self.actions)
+        obs, actions, rewards, logp, dist_inputs, state_out = (
+            self.obs,
+            self.actions,
+            self.rewards,
+            self.logp,
+            self.dist_inputs,
+            self.state_out,
+        )
+        if self.lookback is not None:
+            lb = self.lookback
+            obs, actions, rewards, logp = [lb[0]] + obs, [lb[1]] + actions, [lb[2]] + rewards, [lb[3]] + logp
+            dist_inputs, state_out = [lb[4]] + dist_inputs, [lb[5]] + state_out
+        extra = {
+            Columns.ACTION_LOGP: logp,
+            Columns.ACTION_DIST_INPUTS: dist_inputs,
+            WEIGHTS_SEQ_NO: [weights_seq_no] * len(actions),
+        }
+        if state_out:
+            extra[Columns.STATE_OUT] = state_out
         episode = SingleAgentEpisode(
             id_=self.id_,
-            observations=self.obs,
-            actions=self.actions,
-            rewards=self.rewards,
-            extra_model_outputs={
-                Columns.ACTION_LOGP: self.logp,
-                Columns.ACTION_DIST_INPUTS: self.dist_inputs,
-                WEIGHTS_SEQ_NO: [weights_seq_no] * n,
-            },
+            observations=obs,
+            actions=actions,
+            rewards=rewards,
+            extra_model_outputs=extra,
             terminated=terminated,
             truncated=truncated,
             t_started=self.t_started,
-            len_lookback_buffer=0,
+            len_lookback_buffer=0 if self.lookback is None else 1,
             observation_space=spaces[0],
             action_space=spaces[1],
         )
@@ -141,6 +201,7 @@ class VectorEnvRunner(SingleAgentEnvRunner):
         self.num_envs = view.num_envs
         self._needs_initial_reset = True
         self._segments: list[_Segment | None] = [None] * self.num_envs
+        self._states: dict[str, np.ndarray] | None = None  # a stateful module's state, per copy
         self._spaces = (view.single_observation_space, view.single_action_space)
         if self.worker_index:  # a remote actor owns one CPU; more torch threads only contend
             torch.set_num_threads(1)
@@ -161,6 +222,12 @@ class VectorEnvRunner(SingleAgentEnvRunner):
                 seed = self._seed + k  # what gymnasium's vector envs do with reset(seed=s)
             self._segments[k] = _Segment(self.venv.reset_one(k, seed).copy())
         self._needs_initial_reset = False
+        initial = self.module.get_initial_state() if self.module.is_stateful() else None
+        self._states = (
+            None
+            if initial is None
+            else {key: np.repeat(np.asarray(v)[None], self.num_envs, axis=0) for key, v in initial.items()}
+        )
 
     def sample(
         self,
@@ -184,19 +251,35 @@ class VectorEnvRunner(SingleAgentEnvRunner):
         return episodes
 
     def _actions(self, explore: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(actions, logp, dist inputs) for every copy, from one forward pass."""
-        batch = {Columns.OBS: torch.from_numpy(self.venv.obs)}
+        """(actions, logp, dist inputs) for every copy, from one forward pass.
+
+        A stateful module gets a time axis of length 1 and every copy's state (``self._states``, a
+        tree of ``[K, ...]`` arrays), which its ``STATE_OUT`` replaces.
+        """
+        obs = torch.from_numpy(self.venv.obs)
+        stateful = self._states is not None
+        batch: dict[str, Any] = {Columns.OBS: obs.unsqueeze(1) if stateful else obs}
+        if stateful:
+            batch[Columns.STATE_IN] = {key: torch.from_numpy(value) for key, value in self._states.items()}
         with torch.no_grad():
+            out = self.module.forward_exploration(batch) if explore else self.module.forward_inference(batch)
+            logits = out[Columns.ACTION_DIST_INPUTS]
+            if stateful:
+                logits = logits.squeeze(1)
+                self._states = {key: value.numpy() for key, value in out[Columns.STATE_OUT].items()}
             if explore:
-                out = self.module.forward_exploration(batch)
-                dist = self.module.get_exploration_action_dist_cls().from_logits(out[Columns.ACTION_DIST_INPUTS])
+                dist = self.module.get_exploration_action_dist_cls().from_logits(logits)
             else:
-                out = self.module.forward_inference(batch)
-                dist = self.module.get_inference_action_dist_cls().from_logits(out[Columns.ACTION_DIST_INPUTS])
-                dist = dist.to_deterministic()
+                dist = self.module.get_inference_action_dist_cls().from_logits(logits).to_deterministic()
             actions = dist.sample()
             logp = dist.logp(actions).reshape(self.num_envs, -1).sum(-1)  # deterministic: per-component zeros
-        return actions.numpy(), logp.numpy(), out[Columns.ACTION_DIST_INPUTS].numpy()
+        return actions.numpy(), logp.numpy(), logits.numpy()
+
+    def _reset_state(self, k: int) -> None:
+        """Copy ``k`` starts an episode: its recurrent state goes back to the module's initial state."""
+        if self._states is not None:
+            for key, value in self.module.get_initial_state().items():
+                self._states[key][k] = np.asarray(value)
 
     def _sample(self, num_timesteps: int | None, num_episodes: int | None, explore: bool) -> list[SingleAgentEpisode]:
         view, k_envs = self.venv, self.num_envs
@@ -214,6 +297,8 @@ class VectorEnvRunner(SingleAgentEnvRunner):
                 seg.rewards.append(float(rewards[k]))
                 seg.logp.append(float(logp[k]))
                 seg.dist_inputs.append(dist_inputs[k])
+                if self._states is not None:
+                    seg.state_out.append({key: value[k].copy() for key, value in self._states.items()})
                 seg.obs.append(obs[k].copy())
                 seg.ret += float(rewards[k])
                 seg.length += 1
@@ -232,6 +317,7 @@ class VectorEnvRunner(SingleAgentEnvRunner):
                             info_sums.setdefault(name, []).append(float(value))
                     episodes_done += 1
                     self._segments[k] = _Segment(view.reset_one(k).copy())
+                    self._reset_state(k)
             steps += k_envs
         chunks = []
         if num_timesteps is not None:  # cut the ongoing episodes; they continue in the next call
@@ -241,14 +327,7 @@ class VectorEnvRunner(SingleAgentEnvRunner):
                 chunks.append(
                     seg.episode(self._spaces, terminated=False, truncated=False, weights_seq_no=self._weights_seq_no)
                 )
-                self._segments[k] = _Segment(
-                    seg.obs[-1],
-                    id_=seg.id_,
-                    t_started=seg.t_started + len(seg.actions),
-                    ret=seg.ret,
-                    length=seg.length,
-                    start=seg.start,
-                )
+                self._segments[k] = seg.continuation()
         else:
             self._needs_initial_reset = False
         # the mean over this iteration's episodes, as the domains' callbacks report them on the stock path

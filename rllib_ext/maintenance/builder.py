@@ -73,8 +73,14 @@ def build_config(experiment: exp_mod.Experiment):
     view_key = "training.agent_view: 'joint'" if joint else "training.sampler: 'vector'"
     if (joint or vector) and model.critic == "iac":
         raise ConfigError(f"{view_key} needs a centralised critic (model.critic maac|convmaac), not iac")
-    if (joint or vector) and model.use_lstm:
-        raise ConfigError(f"{view_key} does not support model.use_lstm yet")
+    if joint and model.use_lstm:
+        raise ConfigError(
+            "training.agent_view: 'joint' does not support model.use_lstm yet (use training.sampler: vector)"
+        )
+    if model.use_lstm and model.actor == "graph":
+        raise ConfigError(
+            "model.use_lstm: not supported with model.actor: 'graph' yet (its export takes no LSTM state)"
+        )
     if model.actor == "comm" and not experiment.env.config.include_asset_id:
         # the attention actor tells its neighbours apart by their one-hot ids (was an error inside the trial)
         raise ConfigError("model.actor: 'comm' needs the one-hot asset id (env.config.include_asset_id: true)")

@@ -51,7 +51,7 @@ class ModulePolicy:
             batch[Columns.OBS] = {"obs": obs.unsqueeze(0), "edge_index": self._edges, "_joint": True}
         elif self.use_lstm:
             if core.t == 0 or self._state is None:
-                init = self.module.get_initial_state()
+                init = self.module.agent_initial_state()
                 self._state = {k: torch.from_numpy(v).unsqueeze(0).repeat(n, 1, 1) for k, v in init.items()}
             batch[Columns.OBS] = {k: v.unsqueeze(1) for k, v in layout.items()}  # a time axis of length 1
             batch[Columns.STATE_IN] = self._state

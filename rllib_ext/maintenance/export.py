@@ -111,7 +111,7 @@ def export(checkpoint: str | Path, experiment, out: Path, onnx: bool | None = No
         names_in.append("edge_index")
     recurrent_spec = None
     if recurrent:
-        init = actor.get_initial_state()
+        init = actor.agent_initial_state()
         layers, cell = init["h"].shape
         example += [torch.zeros(n, layers, cell), torch.zeros(n, layers, cell)]
         names_in += ["h", "c"]

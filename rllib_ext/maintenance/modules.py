@@ -241,11 +241,15 @@ class MaintenanceActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
             self.critic = critic
 
     # --------------------------------------------------------------- actor
-    def get_initial_state(self) -> dict[str, np.ndarray]:
+    def agent_initial_state(self) -> dict[str, np.ndarray]:
+        """One agent's initial LSTM state ``{"h", "c": [layers, cell]}`` (empty without the LSTM)."""
         if not self.use_lstm:
             return {}
         zeros = np.zeros((2, self.lstm_cell_size), dtype=np.float32)
         return {"h": zeros, "c": zeros.copy()}
+
+    def get_initial_state(self) -> dict[str, np.ndarray]:
+        return self.agent_initial_state()
 
     def graph_features(self, h: torch.Tensor, edge_index: torch.Tensor) -> torch.Tensor:
         """``actor: graph``: ``[h, g]`` for encodings ``h [..., N, D]`` over the graph ``edge_index [2, E]``."""
@@ -368,14 +372,18 @@ class JointMaintenanceActorCritic(MaintenanceActorCritic):
     array as the global state. A Dict observation (``{"obs": [.., F], ...}``)
     falls back to the per-agent behaviour, so evaluation and export drive it
     exactly like :class:`MaintenanceActorCritic`.
+
+    With ``use_lstm`` (vector sampler) joint rows carry a time axis, ``obs [B, T, N, F]``,
+    and the state is every asset's: ``{"h", "c": [B, N, layers, cell]}``; each asset's
+    LSTM runs over its own sequence, the computation of the per-agent view.
     """
 
     def setup(self) -> None:
         model = read_model_config(self.model_config).model
         if model.critic == "iac":
             raise ValueError("model.critic: 'iac' has per-agent values; use training.agent_view: per_agent")
-        if model.use_lstm:
-            raise ValueError("model.use_lstm: not supported with training.agent_view: joint yet")
+        if model.use_lstm and model.actor == "graph":
+            raise ValueError("model.use_lstm: not supported with model.actor: 'graph' yet")
         super().setup()
 
     def _as_dict(self, batch: dict[str, Any]) -> dict[str, Any]:
@@ -389,8 +397,25 @@ class JointMaintenanceActorCritic(MaintenanceActorCritic):
         joint[Columns.OBS] = {"obs": obs, "state": state, "_joint": True}
         return joint
 
+    def get_initial_state(self) -> dict[str, np.ndarray]:
+        """The joint row's state: every asset's LSTM state, ``{"h", "c": [N, layers, cell]}``."""
+        return {k: np.repeat(v[None], self.num_assets, axis=0) for k, v in self.agent_initial_state().items()}
+
     def _forward(self, batch: dict[str, Any], **kwargs) -> dict[str, Any]:
-        return super()._forward(self._as_dict(batch), **kwargs)
+        joint = self._as_dict(batch)
+        if joint is batch or not self.use_lstm:  # a Dict observation: the per-agent behaviour
+            return super()._forward(joint, **kwargs)
+        # joint rows with a time axis: obs [B, T, N, F], state {"h", "c": [B, N, layers, cell]};
+        # each asset's actor LSTM runs over its own sequence, as in the per-agent view
+        x = self._actor_features(joint[Columns.OBS])  # [B, T, N, D]
+        b, t, n, d = x.shape
+        state = joint[Columns.STATE_IN]
+        h0, c0 = (state[k].reshape(b * n, *state[k].shape[2:]).transpose(0, 1).contiguous() for k in ("h", "c"))
+        y, (h, c) = self.actor_lstm(x.transpose(1, 2).reshape(b * n, t, d), (h0, c0))
+        y = y.reshape(b, n, t, -1).transpose(1, 2)  # [B, T, N, cell]
+        layers, cell = h.shape[0], h.shape[2]  # torch: [layers, B * N, cell]
+        state_out = {k: v.transpose(0, 1).reshape(b, n, layers, cell) for k, v in (("h", h), ("c", c))}
+        return {Columns.ACTION_DIST_INPUTS: self.pi(y), Columns.STATE_OUT: state_out}
 
     def compute_values(self, batch: dict[str, Any], embeddings: Any = None) -> torch.Tensor:
         obs = batch[Columns.OBS]
