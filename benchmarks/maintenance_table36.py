@@ -44,6 +44,7 @@ RAW = DATA / "raw.json"
 CURVES = DATA / "curves.json"
 FIGURE = DATA / "curves.png"
 FIGURE_OTHER = DATA / "curves_other_runs.png"
+FIGURE_THESIS = DATA / "curves_thesis_setup.png"
 FIGURE_TRACE = DATA / "trajectory_star_router.png"
 DOC = ROOT / "docs" / "results" / "maintenance_table36.md"
 BEGIN, END = "<!-- tables:begin -->", "<!-- tables:end -->"
@@ -107,7 +108,8 @@ def run(work: Path) -> int:
 # ------------------------------------------------------------------------------------------- collect
 def _trials(work: Path) -> list[dict]:
     trials = []
-    for name, (_, _, in_table) in SWEEPS.items():
+    for name, (_, _, row) in SWEEPS.items():
+        in_table = row is not None
         exp_dir = work / "res" / name
         found = sorted(exp_dir.glob("*/params.json"))
         if not found:
@@ -135,6 +137,7 @@ def _trials(work: Path) -> list[dict]:
                 {
                     "sweep": name,
                     "in_table": in_table,
+                    "row": row,
                     "planned_iterations": raw["training"]["iterations"],
                     "minibatch_size": grid.get("algorithm.minibatch_size", algo.get("minibatch_size")),
                     # `--set algorithm.actor_lr=5e-5` is YAML 1.1's string "5e-5" in params.json (the config coerces it)
@@ -185,7 +188,8 @@ def _collect(trials: list[dict], scratch: Path, episodes: int, work: Path) -> in
         if env_config != configs[t["topology"]]:
             raise SystemExit(f"{t['checkpoint']}: env.config differs from the other {t['topology']} trials")
         if t["in_table"]:  # committed: `coopmarl infer` runs them, the regenerate test replays them
-            art = DATA / "artefacts" / f"{t['method']}-{t['topology']}" / f"seed{t['seed']}"
+            art = DATA / artefact_dir(t["row"], t["method"], t["topology"], t["seed"])
+            t["artefact"] = str(art.relative_to(DATA))
         else:
             art = scratch / f"{t['sweep']}-{t['trial']}"
         export(t["checkpoint"], art)
@@ -277,8 +281,15 @@ def _seed_stats(values: list[float]) -> tuple[float, float, float]:
     return mu, std, t975(n - 1) * sample_sd / math.sqrt(n) if n > 1 else float("nan")
 
 
-def _table_sweeps() -> set[str]:
-    return {name for name, (_, _, in_table) in SWEEPS.items() if in_table}
+def artefact_dir(row: str, method: str, topology: str, seed: int) -> Path:
+    """Where a table trial's exported actor is committed, relative to ``DATA``."""
+    base = Path("artefacts") if row == "ours" else Path("artefacts") / row
+    return base / f"{method}-{topology}" / f"seed{seed}"
+
+
+def _table_sweeps(row: str | None = None) -> set[str]:
+    """The sweeps of the table (of one of its rows)."""
+    return {name for name, (_, _, r) in SWEEPS.items() if r is not None and (row is None or r == row)}
 
 
 def _means(recs: list[dict], metric: str, **match) -> dict:
@@ -291,9 +302,10 @@ def _means(recs: list[dict], metric: str, **match) -> dict:
 
 
 def tables(raw: dict, curves: list[dict]) -> str:
-    table = _table_sweeps()
     test = [r for r in raw["records"] if r["split"] == "test"]
-    mine = [r for r in test if r["sweep"] in table]
+    # (row, its label, its test records) for each row with data
+    rows = [(row, label, [r for r in test if r["sweep"] in _table_sweeps(row)]) for row, label in ROWS.items()]
+    rows = [(row, label, recs) for row, label, recs in rows if recs]
 
     def heuristic(name: str, topology: str, metric: str, split: str = "test") -> float:
         vals = [
@@ -310,18 +322,20 @@ def tables(raw: dict, curves: list[dict]) -> str:
         "| model | seeds | " + " | ".join(f"{x} avail. | {x} maint. freq. | {x} return" for x in TOPOLOGIES) + " |",
         "|---|---|" + "---|" * (3 * len(TOPOLOGIES)),
     ]
-    for method in METHODS:
-        cells, n = [], 0
-        for x in TOPOLOGIES:
-            for metric, d in cols:
-                vals = list(_means(mine, metric, method=method, topology=x).values())
-                n = max(n, len(vals))
-                if not vals:
-                    cells.append("–")
-                    continue
-                mu, sd, ci = _seed_stats(vals)
-                cells.append(f"{mu:.{d}f} ± {sd:.{d}f} [±{ci:.{d}f}]")
-        lines.append(f"| {method} (ours) | {n} | " + " | ".join(cells) + " |")
+    for _, label, mine in rows:
+        for method in METHODS:
+            cells, n = [], 0
+            for x in TOPOLOGIES:
+                for metric, d in cols:
+                    vals = list(_means(mine, metric, method=method, topology=x).values())
+                    n = max(n, len(vals))
+                    if not vals:
+                        cells.append("–")
+                        continue
+                    mu, sd, ci = _seed_stats(vals)
+                    cells.append(f"{mu:.{d}f} ± {sd:.{d}f} [±{ci:.{d}f}]")
+            if n:
+                lines.append(f"| {method} ({label}) | {n} | " + " | ".join(cells) + " |")
     for name in HEURISTICS:
         cells = []
         for x in TOPOLOGIES:
@@ -338,36 +352,42 @@ def tables(raw: dict, curves: list[dict]) -> str:
     lines += ["", "Availability against the preventive heuristic, in absolute points and relative:", ""]
     lines += ["| model | " + " | ".join(f"{x} ours | {x} thesis" for x in TOPOLOGIES) + " |"]
     lines += ["|---|" + "---|" * (2 * len(TOPOLOGIES))]
-    for method in METHODS:
-        cells = []
-        for x in TOPOLOGIES:
-            prev = heuristic("Preventive", x, "availability")
-            vals = list(_means(mine, "availability", method=method, topology=x).values())
-            ours = _mean(vals) if vals else float("nan")
-            cells.append(f"{100 * (ours - prev):+.2f} pts ({100 * (ours - prev) / prev:+.2f} %)")
-            if (method, x) in THESIS:
-                ta, pa = THESIS[(method, x)][0], THESIS[("Preventive", x)][0]
-                cells.append(f"{100 * (ta - pa):+.2f} pts ({100 * (ta - pa) / pa:+.2f} %)")
-            else:
-                cells.append("–")
-        lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    for _, label, mine in rows:
+        for method in METHODS:
+            cells = []
+            for x in TOPOLOGIES:
+                prev = heuristic("Preventive", x, "availability")
+                vals = list(_means(mine, "availability", method=method, topology=x).values())
+                if not vals:
+                    break
+                ours = _mean(vals)
+                cells.append(f"{100 * (ours - prev):+.2f} pts ({100 * (ours - prev) / prev:+.2f} %)")
+                if (method, x) in THESIS:
+                    ta, pa = THESIS[(method, x)][0], THESIS[("Preventive", x)][0]
+                    cells.append(f"{100 * (ta - pa):+.2f} pts ({100 * (ta - pa) / pa:+.2f} %)")
+                else:
+                    cells.append("–")
+            if cells:
+                lines.append(f"| {method} ({label}) | " + " | ".join(cells) + " |")
 
     lines += ["", "Training time until the sampled (exploring) availability first exceeds preventive's:", ""]
     lines += ["| model | topology | " + " | ".join(f"seed {s}" for s in (0, 1, 2)) + " |", "|---|---|---|---|---|"]
-    for method in METHODS:
-        for x in TOPOLOGIES:
-            prev = heuristic("Preventive", x, "availability")
-            cells = []
-            ours = [c for c in curves if c["sweep"] in table and (c["method"], c["topology"]) == (method, x)]
-            for c in sorted(ours, key=lambda c: c["seed"]):
-                hit = next((i for i, a in enumerate(c["availability"]) if a is not None and a > prev), None)
-                cells.append(
-                    "not reached"
-                    if hit is None
-                    else f"{c['time_total_s'][hit]:.0f} s, {c['env_steps'][hit] // 100} episodes"
-                )
-            if cells:
-                lines.append(f"| {method} | {x} | " + " | ".join(cells) + " |")
+    for row, label, _ in rows:
+        sweeps = _table_sweeps(row)
+        for method in METHODS:
+            for x in TOPOLOGIES:
+                prev = heuristic("Preventive", x, "availability")
+                cells = []
+                ours = [c for c in curves if c["sweep"] in sweeps and (c["method"], c["topology"]) == (method, x)]
+                for c in sorted(ours, key=lambda c: c["seed"]):
+                    hit = next((i for i, a in enumerate(c["availability"]) if a is not None and a > prev), None)
+                    cells.append(
+                        "not reached"
+                        if hit is None
+                        else f"{c['time_total_s'][hit]:.0f} s, {c['env_steps'][hit] // 100} episodes"
+                    )
+                if cells:
+                    lines.append(f"| {method} ({label}) | {x} | " + " | ".join(cells) + " |")
 
     lines += [
         "",
@@ -506,7 +526,9 @@ def report(check: bool) -> int:
     )
     if not check:
         table = _table_sweeps()
-        figure(raw, curves, FIGURE, table, "Table 3.6 runs", low=0.6)
+        figure(raw, curves, FIGURE, _table_sweeps("ours"), "Table 3.6, our row", low=0.6)
+        if any(c["sweep"] in _table_sweeps("thesis") for c in curves):
+            figure(raw, curves, FIGURE_THESIS, _table_sweeps("thesis"), "Table 3.6, thesis setup", low=0.6)
         figure(raw, curves, FIGURE_OTHER, set(SWEEPS) - table, "other runs")
         figure_trajectory(raw, FIGURE_TRACE)
     return rc

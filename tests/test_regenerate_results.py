@@ -93,8 +93,8 @@ def test_regenerate_maintenance_table36_from_raw_data():
 
 
 def test_committed_table36_actors_reproduce_their_raw_episodes():
-    """Table 3.6's raw episodes are what the committed actors do: rerun seed 0 of every method on both
-    topologies for the first 2 test episodes, with the env config recorded beside the data."""
+    """Table 3.6's raw episodes are what the committed actors do: rerun seed 0 of every method of every row
+    on both topologies for the first 2 test episodes, with the env config recorded beside the data."""
     import json
 
     import pytest
@@ -111,7 +111,9 @@ def test_committed_table36_actors_reproduce_their_raw_episodes():
         if trial["seed"] != 0 or not trial["in_table"]:
             continue
         config = from_mapping(MaintenanceConfig, raw["env_configs"][trial["topology"]], prefix="env.config")
-        policy = ExportedPolicy(data / "artefacts" / f"{trial['method']}-{trial['topology']}" / "seed0")
+        # the artefact's place is recorded from the thesis-setup row on; our row's first collect did not record it
+        artefact = trial.get("artefact", f"artefacts/{trial['method']}-{trial['topology']}/seed0")
+        policy = ExportedPolicy(data / artefact)
         episodes = [
             r
             for r in raw["records"]
