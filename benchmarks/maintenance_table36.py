@@ -111,6 +111,9 @@ def _trials(work: Path) -> list[dict]:
     for name, (_, _, row) in SWEEPS.items():
         in_table = row is not None
         exp_dir = work / "res" / name
+        if not (work / f"{name}.done").exists():  # `run` marks each sweep it finished
+            print(f"{name}: not finished (no {work / name}.done), left out; resume it with `run`", file=sys.stderr)
+            continue
         found = sorted(exp_dir.glob("*/params.json"))
         if not found:
             raise SystemExit(f"{exp_dir}: no trials (params.json) found; run `run --work {work}` first")

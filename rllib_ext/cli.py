@@ -551,7 +551,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--weights-only",
         action="store_true",
         help="rebuild the actor from plain tensors + the JSON architecture instead of loading the "
-        "TorchScript program (no code from the artefact runs; maintenance and binpack artefacts)",
+        "TorchScript program (no code from the artefact runs; every domain's artefacts)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--quiet", action="store_true", help="no progress output")

@@ -313,8 +313,8 @@ def infer(
     if weights_only:
         if meta.get("weights_only") is not True:
             raise ConfigError(
-                f"--weights-only: this {exported_for} artefact has no plain-tensor weights "
-                f"(only maintenance and binpack exports write them so far); run it without --weights-only"
+                f"--weights-only: this {exported_for} artefact has no plain-tensor weights (it was exported "
+                f"before they were written); re-export it, or run it without --weights-only"
             )
         options["weights_only"] = True
     import torch

@@ -12,7 +12,8 @@
 ``builder``        the AlgorithmConfig (the wing's ``build`` hook)
 ``callbacks``      per-iteration accuracy and protocol metrics (``comm/...``)
 ``evaluation``     ``coopmarl evaluate`` for referential / carousel checkpoints (``--plot``: the protocol figure)
-``export``         every speaker and listener as TorchScript (+ ONNX)
+``export``         every speaker and listener as TorchScript (+ ONNX) and plain tensors
+``weights``        the speakers and listeners rebuilt from plain tensors (``coopmarl infer --weights-only``)
 ``deploy``         the Ray-free ``coopmarl infer`` of that artefact
 ``plots``          pairwise reward heatmaps, the protocol figure, ``coopmarl plot``'s heuristics
 =================  ==========================================================

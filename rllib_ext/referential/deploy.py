@@ -1,10 +1,9 @@
 """Run exported speakers and listeners without Ray (``coopmarl infer``; the wing's ``infer`` hook).
 
-Imports only the standard library, numpy, torch (through
-:class:`rllib_ext.deploy.ExportedModule`), ``envs`` and the wing's Ray-free
-modules (:mod:`rllib_ext.referential.games`). The games are the ones
-``coopmarl evaluate`` plays: ``--episodes`` batches of
-``env.config.eval_batch_size`` games per pair, batch ``k`` drawn from
+Imports only the standard library, numpy, torch, ``envs``, :mod:`rllib_ext.deploy`
+and the wing's Ray-free modules (:mod:`rllib_ext.referential.games`,
+:mod:`rllib_ext.referential.weights`). The games are the ones ``coopmarl evaluate``
+plays: ``--episodes`` batches of ``env.config.eval_batch_size`` games per pair, batch ``k`` drawn from
 ``np.random.default_rng(episode_seeds(seed, episodes)[k])``, on the **test**
 split unless ``--env`` names another split; the same greedy agents (argmax of
 the exported logits) and the same per-batch metrics
@@ -13,6 +12,12 @@ the exported logits) and the same per-batch metrics
 Carousel: the original pairs (as ``evaluate``), the pairs at the checkpoint's
 episode when they differ (``current_partners``), and the pairwise reward
 matrix of every speaker x listener pairing on the same games as ``evaluate``'s.
+
+``weights_only`` (``coopmarl infer --weights-only``): every agent is rebuilt
+from its plain tensors and JSON architecture
+(:mod:`rllib_ext.referential.weights`) instead of loading its TorchScript
+program; the same games, no code from the artefact runs. The result's
+``loaded_from`` says which (``weights`` or ``torchscript``).
 """
 
 from __future__ import annotations
@@ -30,13 +35,30 @@ from envs.referential.carousel import CarouselConfig
 from envs.referential.core import ReferentialConfig, ReferentialCore, load_split
 from rllib_ext.deploy import ARTEFACT_FILE, ExportedModule
 from rllib_ext.referential.games import batch_row, pairwise_rewards, play_round
+from rllib_ext.referential.weights import load_agent
 
 
-class CommProgram(ExportedModule):
-    """One exported speaker or listener: ``logits_for(obs)`` with ``obs`` keyed by its input names."""
+class CommProgram:
+    """One exported speaker or listener: ``logits_for(obs)`` with ``obs`` keyed by its input names.
+
+    ``program``: the TorchScript program, or with ``weights_only`` the agent rebuilt from its plain
+    tensors (:func:`rllib_ext.referential.weights.load_agent`, checked against ``meta``, the
+    artefact's ``policy.json``); ``loaded_from`` says which. Both take the inputs in ``inputs`` order."""
+
+    def __init__(
+        self, out_dir: Path, module_id: str, spec: dict[str, Any], meta: dict[str, Any], weights_only: bool = False
+    ):
+        self.module_id = module_id
+        self.loaded_from = "weights" if weights_only else "torchscript"
+        self.program: Any
+        if weights_only:
+            self.program = load_agent(out_dir, spec, module_id, meta)
+            self.inputs = list(spec["inputs"])  # load_agent checked that the architecture reads these
+        else:
+            exported = ExportedModule(out_dir, module_id, spec)
+            self.program, self.inputs = exported.program, exported.inputs
 
     def logits_for(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        torch = self.torch
         missing = [name for name in self.inputs if name not in obs]
         if missing:
             raise ConfigError(
@@ -54,7 +76,7 @@ class CommProgram(ExportedModule):
 class ExportedAgents:
     """Every exported speaker and listener of an artefact, with the greedy ``speak``/``listen`` of a round."""
 
-    def __init__(self, out_dir: str | Path, meta: dict[str, Any]):
+    def __init__(self, out_dir: str | Path, meta: dict[str, Any], weights_only: bool = False):
         self.out_dir = Path(out_dir)
         self.meta = meta
         self.speakers, self.listeners = list(meta["speakers"]), list(meta["listeners"])
@@ -64,7 +86,8 @@ class ExportedAgents:
         if missing:
             raise ConfigError(f"{self.out_dir / ARTEFACT_FILE}: agent {missing[0]!r} maps to no exported module")
         self.programs = {
-            a: CommProgram(self.out_dir, mapping[a], specs[mapping[a]]) for a in self.speakers + self.listeners
+            a: CommProgram(self.out_dir, mapping[a], specs[mapping[a]], meta, weights_only)
+            for a in self.speakers + self.listeners
         }
 
     def speak(self, s: int, obs: dict[str, np.ndarray]) -> np.ndarray:
@@ -104,12 +127,21 @@ def env_config_for(meta: dict[str, Any], env_config):
     return env_config
 
 
-def infer(meta: dict[str, Any], out_dir: Path, env_config, episodes: int, seed: int, progress=None) -> dict[str, Any]:
-    """The ``infer`` hook: greedy games with the exported programs (no Ray)."""
+def infer(
+    meta: dict[str, Any],
+    out_dir: Path,
+    env_config,
+    episodes: int,
+    seed: int,
+    progress=None,
+    weights_only: bool = False,
+) -> dict[str, Any]:
+    """The ``infer`` hook: greedy games with the exported agents (no Ray; with ``weights_only`` no
+    TorchScript either)."""
     config = env_config_for(meta, env_config)
     # as in training and coopmarl evaluate: small CNN batches run fastest single-threaded on a shared machine
     torch.set_num_threads(int(meta.get("torch_threads", 1)))
-    agents = ExportedAgents(out_dir, meta)
+    agents = ExportedAgents(out_dir, meta, weights_only=weights_only)
     data, dataset = load_split(config)
     shape = [1, *data.image_shape]
     if shape != list(meta["image_shape"]):
@@ -134,6 +166,7 @@ def infer(meta: dict[str, Any], out_dir: Path, env_config, episodes: int, seed: 
             progress(i + 1, len(seeds))
     result: dict[str, Any] = {
         "policy": "exported-greedy",
+        "loaded_from": "weights" if weights_only else "torchscript",
         "episodes": episodes,
         "seed": seed,
         "artefact": str(Path(out_dir)),

@@ -1,4 +1,4 @@
-"""The referential wing's ``export`` hook: every speaker and listener as TorchScript (+ ONNX).
+"""The referential wing's ``export`` hook: every speaker and listener as TorchScript (+ ONNX) and plain tensors.
 
 One program per agent (``<agent>.pt``): a ``torch.jit.trace`` of
 :class:`FlatCommActor`, a flat tensors-in/logits-out wrapper around the
@@ -18,6 +18,14 @@ sum); the greedy action is their argmax. A multi-head agent keeps every head
 in its one program: it evaluates all heads and returns, per row, the head
 ``(argmax(partner) - self_index) mod N`` (head 0 = the original partner), the
 rule ``CommModule.head_index`` applies during training.
+
+Each agent is also written as plain tensors (``<agent>.npz``, or
+``.safetensors`` when that package is installed;
+:func:`rllib_ext.export.save_weights`) with its JSON architecture
+(:func:`rllib_ext.referential.weights.architecture`) in
+``modules.<agent>.weights``: what ``coopmarl infer --weights-only`` loads,
+running no code from the artefact. The export rebuilds every agent from those
+files and checks that it reproduces ``forward_inference`` like the program.
 
 What is left out, and why (decided from :mod:`rllib_ext.referential.modules`
 and :mod:`rllib_ext.referential.learner`): the message-free listener policy
@@ -50,10 +58,11 @@ from envs.common.config import ConfigError, to_mapping
 from envs.referential.carousel import partners_at, phase_pairings, schedule_phase
 from envs.referential.core import load_split
 from rllib_ext.checkpoints import load_module
-from rllib_ext.export import actor_only, maybe_onnx, save_torchscript, space_json
+from rllib_ext.export import actor_only, maybe_onnx, save_torchscript, save_weights, space_json
 from rllib_ext.referential.algorithm import STATE_FILE
 from rllib_ext.referential.games import agent_names
 from rllib_ext.referential.modules import CommModule, ListenerModule
+from rllib_ext.referential.weights import architecture, load_agent
 
 LEARNER_ONLY_REASON = (
     "The message-free listener policy pi_bar_l(a|o) of positive listening (L_pl) and its cross-entropy (L_ce) is "
@@ -158,11 +167,16 @@ def export(checkpoint: str | Path, experiment, out: Path, onnx: bool | None = No
         onnx_name = None
         if onnx is not False:
             onnx_name = maybe_onnx(flat, example, names, ["logits"], out / f"{agent}.onnx", required=bool(onnx))
+        # the same agent as plain tensors + its architecture: `coopmarl infer --weights-only` runs no artefact code
+        weights = save_weights(actor, out / agent)
+        weights["architecture"] = architecture(actor, roles[agent], names)
+        _check_weights(out, {"weights": weights, "inputs": names}, full, obs, agent)
         parameter_names = [n for n, _ in actor.named_parameters()]
         learner_only[agent] = sorted(set(full.state_dict()) - set(actor.state_dict()))
         modules[agent] = {
             "torchscript": ts_name,
             "onnx": onnx_name,
+            "weights": weights,
             "role": roles[agent],
             "inputs": names,
             "outputs": ["logits"],
@@ -228,5 +242,18 @@ def _check_program(path: Path, module, obs: dict[str, torch.Tensor], example, ag
     if not torch.allclose(got, want, rtol=1e-5, atol=1e-5):
         raise RuntimeError(
             f"export of {agent!r}: the traced program disagrees with forward_inference "
+            f"(max |diff| {float((got - want).abs().max()):.3g})"
+        )
+
+
+def _check_weights(out: Path, spec: dict[str, Any], module, obs: dict[str, torch.Tensor], agent: str) -> None:
+    """The agent rebuilt from the written tensors and architecture must reproduce ``forward_inference``."""
+    rebuilt = load_agent(out, spec, agent)
+    with torch.no_grad():
+        got = rebuilt(*(obs[k] for k in spec["inputs"]))
+        want = module.forward_inference({Columns.OBS: obs})[Columns.ACTION_DIST_INPUTS]
+    if not torch.allclose(got, want, rtol=1e-5, atol=1e-5):
+        raise RuntimeError(
+            f"export of {agent!r}: the agent rebuilt from its weights disagrees with forward_inference "
             f"(max |diff| {float((got - want).abs().max()):.3g})"
         )

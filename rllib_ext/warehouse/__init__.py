@@ -8,7 +8,8 @@
 ``builder``        the AlgorithmConfig (A2C / PPO learners of :mod:`rllib_ext.learners`)
 ``callbacks``      Table 4.1 metrics per iteration
 ``evaluation``     ``coopmarl evaluate``: the learned policy beside FM and PDM, similarity heatmaps
-``export``         the actor-only TorchScript / ONNX artefact (manager, agv, picker)
+``export``         the actor-only TorchScript / ONNX artefact (manager, agv, picker) + plain tensors
+``weights``        the Ray-free rebuild of those actors from plain tensors (``coopmarl infer --weights-only``)
 ``deploy``         the Ray-free ``coopmarl infer`` of that artefact in the numpy view
 ``plots``          the heuristics drawn by ``coopmarl plot``
 =================  ==========================================================

@@ -1,11 +1,17 @@
 """Run an exported HSNAC / SNAC policy without Ray (``coopmarl infer``; :mod:`rllib_ext.deploy` is the loader).
 
-Imports only the standard library, numpy, torch and ``envs``. The artefact's
+Imports only the standard library, numpy, torch, ``envs``, :mod:`rllib_ext.deploy` and this wing's
+Ray-free :mod:`rllib_ext.warehouse.weights`. The artefact's
 programs (:mod:`rllib_ext.warehouse.export`) act in the numpy view that was
 trained, :class:`envs.warehouse.hierarchy.WarehouseHierarchy`, built from the
 artefact's ``env.config`` and ``hierarchy``: at each env step every agent in
 the observation dict (manager heads, then their workers) takes the argmax of
 its module's logits.
+
+``weights_only`` (``coopmarl infer --weights-only``): every module is rebuilt from
+its plain tensors and JSON architecture (:mod:`rllib_ext.warehouse.weights`)
+instead of loading its TorchScript program; the same episodes, no code from
+the artefact runs.
 """
 
 from __future__ import annotations
@@ -22,16 +28,27 @@ from envs.common.stats import episode_seeds, summarise
 from envs.warehouse.core import WarehouseConfig
 from envs.warehouse.hierarchy import HierarchyConfig, WarehouseHierarchy
 from rllib_ext.deploy import ARTEFACT_FILE, ExportedModule, read_metadata
+from rllib_ext.warehouse.weights import WeightsModule
 
 
 class ExportedWarehousePolicy:
-    """``policy(obs_dict) -> action_dict`` (greedy) from an exported artefact."""
+    """``policy(obs_dict) -> action_dict`` (greedy) from an exported artefact.
 
-    def __init__(self, out_dir: str | Path):
+    Each module is its TorchScript program, or with ``weights_only`` the network rebuilt from its plain
+    tensors (:class:`rllib_ext.warehouse.weights.WeightsModule`); ``loaded_from`` says which."""
+
+    def __init__(self, out_dir: str | Path, weights_only: bool = False, meta: dict[str, Any] | None = None):
         self.out_dir = Path(out_dir)
-        self.meta = read_metadata(self.out_dir)
+        self.meta = read_metadata(self.out_dir) if meta is None else meta
         self.agent_to_module: dict[str, str] = dict(self.meta["agent_to_module"])
-        self.modules = {mid: ExportedModule(self.out_dir, mid, spec) for mid, spec in self.meta["modules"].items()}
+        loader = WeightsModule if weights_only else ExportedModule
+        self.modules: dict[str, ExportedModule | WeightsModule] = {
+            mid: loader(self.out_dir, mid, spec) for mid, spec in self.meta["modules"].items()
+        }
+        # what was loaded, not what was asked for
+        self.loaded_from = (
+            "weights" if all(isinstance(m, WeightsModule) for m in self.modules.values()) else "torchscript"
+        )
         missing = [a for a, m in self.agent_to_module.items() if m not in self.modules]
         if missing:
             raise ConfigError(f"{self.out_dir / ARTEFACT_FILE}: agent {missing[0]!r} maps to no exported module")
@@ -81,20 +98,33 @@ def check_env_matches(meta: dict[str, Any], view: WarehouseHierarchy, env_config
                         f"observation/action layout of the exported policy (exported with "
                         f"{getattr(exported, f.name)!r})"
                     )
-            raise ConfigError(f"env.config: {agent}'s observation/action layout differs from the exported policy")
+            raise ConfigError(
+                f"env.config: {agent}'s observation/action layout differs from modules[{mid!r}]."
+                f"observation_space / action_space of the exported policy"
+            )
 
 
-def infer(meta: dict[str, Any], out_dir: Path, env_config, episodes: int, seed: int, progress=None) -> dict[str, Any]:
-    """The ``infer`` hook: the artefact greedy in the numpy view for ``episodes`` seeded episodes (no Ray)."""
+def infer(
+    meta: dict[str, Any],
+    out_dir: Path,
+    env_config,
+    episodes: int,
+    seed: int,
+    progress=None,
+    weights_only: bool = False,
+) -> dict[str, Any]:
+    """The ``infer`` hook: the artefact greedy in the numpy view for ``episodes`` seeded episodes (no Ray;
+    with ``weights_only`` no TorchScript either)."""
     # One small forward pass per decision: torch's intra-op threads only add contention
     # (measured here on 2 busy cores: 6.7 ms per manager call with 2 threads, 0.6 ms with 1).
     torch.set_num_threads(1)
-    policy = ExportedWarehousePolicy(out_dir)
+    policy = ExportedWarehousePolicy(out_dir, weights_only=weights_only, meta=meta)
     hierarchy = from_mapping(HierarchyConfig, meta.get("hierarchy"), prefix="hierarchy")
     if env_config is None:
         env_config = from_mapping(WarehouseConfig, meta["env"]["config"], prefix="env.config")
     view = WarehouseHierarchy(env_config, hierarchy)
-    if to_mapping(env_config) != meta["env"]["config"]:
+    # the rebuilt networks were checked against the spaces in policy.json: the view must have those spaces
+    if weights_only or to_mapping(env_config) != meta["env"]["config"]:
         check_env_matches(meta, view, env_config)
     per_episode = []
     seeds = episode_seeds(seed, episodes)
@@ -105,6 +135,7 @@ def infer(meta: dict[str, Any], out_dir: Path, env_config, episodes: int, seed: 
             progress(i + 1, len(seeds))
     return {
         "policy": "exported-greedy",
+        "loaded_from": policy.loaded_from,
         "hierarchy": hierarchy.hierarchy,
         "episodes": episodes,
         "seed": seed,

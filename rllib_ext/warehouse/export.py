@@ -17,6 +17,12 @@ the greedy action is their argmax. ``elapsed`` (SMDP discounting) is read
 only by the learner and is not an input. :mod:`rllib_ext.warehouse.deploy`
 runs the artefact in :class:`envs.warehouse.hierarchy.WarehouseHierarchy`,
 which produces exactly these dicts.
+
+Each actor is also written as plain tensors (:func:`rllib_ext.export.save_weights`:
+``<id>.safetensors``, or ``<id>.npz`` without the ``safetensors`` package) with its
+JSON architecture (:func:`rllib_ext.warehouse.weights.architecture`) in
+``modules.<id>.weights``: what ``coopmarl infer --weights-only`` loads, running no
+code from the artefact.
 """
 
 from __future__ import annotations
@@ -32,8 +38,9 @@ from torch import nn
 from envs.common.config import ConfigError, to_mapping
 from envs.warehouse.hierarchy import WarehouseHierarchy, agent_type
 from rllib_ext.checkpoints import load_module, module_ids
-from rllib_ext.export import actor_only, maybe_onnx, save_torchscript, space_json
+from rllib_ext.export import actor_only, maybe_onnx, save_torchscript, save_weights, space_json
 from rllib_ext.warehouse.config import hierarchy_config, model_section
+from rllib_ext.warehouse.weights import architecture
 
 #: Observation entries an actor may read, in the order of the flat program's inputs.
 ACTOR_INPUTS = ("observations", "worker", "action_mask", "distance", "action_features", "sector_features")
@@ -93,9 +100,13 @@ def export(checkpoint: str | Path, experiment, out: Path, onnx: bool | None = No
         onnx_name = None
         if onnx is not False:
             onnx_name = maybe_onnx(flat, example, names, ["logits"], out / f"{mid}.onnx", required=bool(onnx))
+        # the same actor as plain tensors + its architecture: `coopmarl infer --weights-only` runs no artefact code
+        weights = save_weights(actor, out / mid)
+        weights["architecture"] = architecture(actor, mid)
         modules[mid] = {
             "torchscript": ts_name,
             "onnx": onnx_name,
+            "weights": weights,
             "inputs": names,
             "outputs": ["logits"],
             "observation_space": space_json(space),

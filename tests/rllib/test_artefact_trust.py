@@ -165,7 +165,7 @@ def test_a_pickled_weights_file_is_refused(artefacts, tmp_path):
 
 
 def test_weights_only_is_refused_where_the_artefact_has_no_weights(artefacts, tmp_path):
-    """What a wing without weights-only export (warehouse, referential) writes: no ``weights``."""
+    """What an artefact exported before the plain-tensor weights were written looks like: no ``weights``."""
     _, art = artefacts["local"]
 
     def program_only(meta, out):

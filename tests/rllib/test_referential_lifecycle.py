@@ -145,7 +145,13 @@ def test_policy_json_records_roles_pairing_images_and_the_input_contract(runs):
     assert ref["modules"]["listener"]["action_space"] == {"type": "Discrete", "n": 19}
     assert ref["num_messages"] == 20 and ref["image_shape"] == [1, 8, 8] and ref["num_actions"] == 19
     assert ref["image_preprocessing"]["max_value"] == 16.0 and ref["image_preprocessing"]["dataset"] == "digits"
-    assert sorted(p.name for p in runs["referential"]["art"].iterdir()) == ["listener.pt", "policy.json", "speaker.pt"]
+    assert sorted(p.name for p in runs["referential"]["art"].iterdir()) == [
+        "listener.npz",
+        "listener.pt",
+        "policy.json",
+        "speaker.npz",
+        "speaker.pt",
+    ]
     # carousel: 4 pairs of multi-head agents; the pairs at the checkpoint (episode 640, E = 384) are the rotation's
     assert car["speakers"] == [f"speaker_{i}" for i in range(4)] and car["multi_head"] is True
     assert {car["roles"][a] for a in car["listeners"]} == {"listener"}

@@ -106,7 +106,10 @@ def test_artefact_is_actor_only_and_acts_like_the_rlmodules(sweep, hierarchy, tm
     meta = export(found[hierarchy], art)
     expected = {"manager", "agv", "picker"} if hierarchy == "hsnac" else {"agv", "picker"}
     assert set(meta["modules"]) == expected
-    assert sorted(p.name for p in art.iterdir()) == sorted(["policy.json", *(f"{m}.pt" for m in expected)])
+    # the TorchScript programs, and the same actors as plain tensors for --weights-only (npz: no safetensors here)
+    assert sorted(p.name for p in art.iterdir()) == sorted(
+        ["policy.json", *(f"{m}.pt" for m in expected), *(f"{m}.npz" for m in expected)]
+    )
     assert meta["hierarchy"]["hierarchy"] == hierarchy
     assert set(meta["agent_to_module"].values()) == expected
     assert meta["agent_to_module"]["agv_1"] == "agv" and meta["agent_to_module"]["picker_0"] == "picker"
