@@ -161,17 +161,31 @@ def _trials(work: Path) -> list[dict]:
     return trials
 
 
-def collect(work: Path, episodes: int) -> int:
-    """Export and evaluate every trial of every sweep in WORK; write ``raw.json`` and ``curves.json``."""
+def collect(work: Path, episodes: int, only: list[str] | None = None) -> int:
+    """Export and evaluate every trial of every sweep in WORK; write ``raw.json`` and ``curves.json``.
+
+    ``only``: export and evaluate those sweeps' trials alone, and keep every other trial's records,
+    curve and committed artefact from the existing ``raw.json`` / ``curves.json`` (the heuristics are
+    evaluated again; they are deterministic)."""
     import rllib_ext.training  # noqa: F401  (registers the envs and modules)
 
-    trials = _trials(work)
+    keep = None
+    if only:
+        unknown = sorted(set(only) - set(SWEEPS))
+        if unknown:
+            raise SystemExit(f"--only: unknown sweep(s) {unknown}; choose from {list(SWEEPS)}")
+        if not RAW.exists() or not CURVES.exists():
+            raise SystemExit(f"--only needs the raw data of a previous collect ({RAW}, {CURVES})")
+        keep = {"raw": json.loads(RAW.read_text()), "curves": json.loads(CURVES.read_text()), "only": set(only)}
+        if keep["raw"]["episodes"] != episodes:
+            raise SystemExit(f"--only: the kept raw data has {keep['raw']['episodes']} test episodes, not {episodes}")
+    trials = [t for t in _trials(work) if keep is None or t["sweep"] in keep["only"]]
     with tempfile.TemporaryDirectory() as tmp:
-        return _collect(trials, Path(tmp), episodes, work)
+        return _collect(trials, Path(tmp), episodes, work, keep)
 
 
-def _collect(trials: list[dict], scratch: Path, episodes: int, work: Path) -> int:
-    from envs.common.config import to_mapping
+def _collect(trials: list[dict], scratch: Path, episodes: int, work: Path, keep: dict | None = None) -> int:
+    from envs.common.config import from_mapping, to_mapping
     from envs.common.stats import episode_seeds
     from envs.maintenance import MaintenanceConfig, MaintenanceCore
     from envs.maintenance.evaluation import run_episode
@@ -181,10 +195,20 @@ def _collect(trials: list[dict], scratch: Path, episodes: int, work: Path) -> in
     from rllib_ext.maintenance.deploy import ExportedPolicy
 
     splits = {"test": episode_seeds(EVAL_SEED, episodes), "validation": episode_seeds(VAL_SEED, VAL_EPISODES)}
-    if (DATA / "artefacts").exists():
-        shutil.rmtree(DATA / "artefacts")
     records, curves, meta = [], [], []
     configs: dict[str, MaintenanceConfig] = {}
+    if keep is None:
+        if (DATA / "artefacts").exists():
+            shutil.rmtree(DATA / "artefacts")
+    else:  # every other sweep's trials as the last collect left them
+        old = keep["raw"]
+        records = [r for r in old["records"] if r["sweep"] != "heuristic" and r["sweep"] not in keep["only"]]
+        curves = [c for c in keep["curves"] if c["sweep"] not in keep["only"]]
+        meta = [t for t in old["trials"] if t["sweep"] not in keep["only"]]
+        configs = {x: from_mapping(MaintenanceConfig, c, prefix="env.config") for x, c in old["env_configs"].items()}
+        for t in trials:
+            if t["in_table"] and (DATA / artefact_dir(t["row"], t["method"], t["topology"], t["seed"])).exists():
+                shutil.rmtree(DATA / artefact_dir(t["row"], t["method"], t["topology"], t["seed"]))
     for t in trials:
         env_config = load_experiment(t["checkpoint"]).env.config
         configs.setdefault(t["topology"], env_config)
@@ -545,13 +569,14 @@ def main() -> int:
     p = sub.add_parser("collect")
     p.add_argument("--work", type=Path, required=True)
     p.add_argument("--episodes", type=int, default=EPISODES)
+    p.add_argument("--only", nargs="+", metavar="SWEEP", help="collect these sweeps; keep the others' raw data")
     p = sub.add_parser("report")
     p.add_argument("--check", action="store_true")
     args = parser.parse_args()
     if args.cmd == "run":
         return run(args.work)
     if args.cmd == "collect":
-        return collect(args.work, args.episodes)
+        return collect(args.work, args.episodes, args.only)
     return report(args.check)
 
 
