@@ -555,7 +555,7 @@ def report(check: bool) -> int:
         table = _table_sweeps()
         figure(raw, curves, FIGURE, _table_sweeps("ours"), "Table 3.6, our row", low=0.6)
         if any(c["sweep"] in _table_sweeps("thesis") for c in curves):
-            figure(raw, curves, FIGURE_THESIS, _table_sweeps("thesis"), "Table 3.6, thesis setup", low=0.6)
+            figure(raw, curves, FIGURE_THESIS, _table_sweeps("thesis"), "Table 3.6, thesis setup", low=0.2)
         figure(raw, curves, FIGURE_OTHER, set(SWEEPS) - table, "other runs")
         figure_trajectory(raw, FIGURE_TRACE)
     return rc
