@@ -152,6 +152,25 @@ def read_metadata(out_dir: str | Path) -> dict[str, Any]:
     return meta
 
 
+def arch_int(arch: Any, key: str, where: str, minimum: int = 1, maximum: int = 1 << 20) -> int:
+    """``arch[key]`` as an integer in ``[minimum, maximum]`` (not a bool), else a ConfigError naming ``where.key``:
+    the check every weights-only architecture reader applies to its sizes."""
+    value = arch.get(key)
+    if isinstance(value, bool) or not isinstance(value, int) or not minimum <= value <= maximum:
+        raise ConfigError(f"{where}.{key}: expected an integer in [{minimum}, {maximum}], got {value!r}")
+    return value
+
+
+def check_rebuilt(exported: Any, rebuilt: Any, what: str = "network") -> None:
+    """RuntimeError unless ``rebuilt`` (a weights-only rebuild, e.g. on torch's meta device) holds exactly the
+    tensor names and shapes of ``exported``: checked at export, not first at infer."""
+    want = {k: tuple(v.shape) for k, v in exported.state_dict().items()}
+    got = {k: tuple(v.shape) for k, v in rebuilt.state_dict().items()}
+    if want != got:
+        diff = sorted(set(want.items()) ^ set(got.items()))[:3]
+        raise RuntimeError(f"architecture: the rebuilt {what} differs from the exported one ({diff})")
+
+
 def fit_tensors(tensors: dict[str, np.ndarray], expected: dict[str, Any], where: str) -> dict[str, Any]:
     """``tensors`` (from :func:`load_tensors`) as float32 torch tensors for ``load_state_dict``, or ConfigError
     unless they have exactly the names, shapes and a float dtype of the ``expected`` state dict."""

@@ -35,7 +35,7 @@ from torch import nn
 
 from envs.binpack.config import MAX_BIN_SIDE, MAX_ITEMS
 from envs.common.config import ConfigError
-from rllib_ext.deploy import ARTEFACT_FILE, fit_tensors, load_tensors
+from rllib_ext.deploy import ARTEFACT_FILE, arch_int, check_rebuilt, fit_tensors, load_tensors
 from rllib_ext.layers import ResidualBlock, mask_logits
 from rllib_ext.sizes import MAX_LAYERS, MAX_WIDTH
 
@@ -72,19 +72,11 @@ def architecture(network: nn.Module, observation_shape: Sequence[int]) -> dict[s
     # the rebuilt network must hold exactly the exported tensors (checked here, at export, not first at infer)
     with torch.device("meta"):
         rebuilt = WeightsNetwork(arch, "architecture")
-    want = {k: tuple(v.shape) for k, v in network.state_dict().items()}
-    got = {k: tuple(v.shape) for k, v in rebuilt.state_dict().items()}
-    if want != got:
-        diff = sorted(set(want.items()) ^ set(got.items()))[:3]
-        raise RuntimeError(f"architecture: the rebuilt network differs from the exported one ({diff})")
+    check_rebuilt(network, rebuilt)
     return arch
 
 
-def _int(arch: Mapping[str, Any], key: str, where: str, minimum: int, maximum: int) -> int:
-    value = arch.get(key)
-    if isinstance(value, bool) or not isinstance(value, int) or not minimum <= value <= maximum:
-        raise ConfigError(f"{where}.{key}: expected an integer in [{minimum}, {maximum}], got {value!r}")
-    return value
+_int = arch_int
 
 
 class WeightsNetwork(nn.Module):

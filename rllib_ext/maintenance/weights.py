@@ -37,7 +37,7 @@ import torch
 from torch import nn
 
 from envs.common.config import ConfigError
-from rllib_ext.deploy import ARTEFACT_FILE, fit_tensors, load_tensors
+from rllib_ext.deploy import ARTEFACT_FILE, arch_int, fit_tensors, load_tensors
 from rllib_ext.layers import graph_propagate, mlp
 
 #: ``weights.architecture.kind`` of this network.
@@ -72,11 +72,7 @@ def architecture(actor: nn.Module, edge_index: np.ndarray) -> dict[str, Any]:
     return arch
 
 
-def _int(arch: dict[str, Any], key: str, where: str, minimum: int = 1, maximum: int = 1 << 20) -> int:
-    value = arch.get(key)
-    if isinstance(value, bool) or not isinstance(value, int) or not minimum <= value <= maximum:
-        raise ConfigError(f"{where}.{key}: expected an integer in [{minimum}, {maximum}], got {value!r}")
-    return value
+_int = arch_int
 
 
 class WeightsActor(nn.Module):

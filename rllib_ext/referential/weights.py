@@ -44,7 +44,7 @@ import torch
 from torch import nn
 
 from envs.common.config import ConfigError
-from rllib_ext.deploy import ARTEFACT_FILE, fit_tensors, load_tensors
+from rllib_ext.deploy import ARTEFACT_FILE, arch_int, check_rebuilt, fit_tensors, load_tensors
 from rllib_ext.layers import mlp
 from rllib_ext.sizes import MAX_LAYERS, MAX_WIDTH
 
@@ -105,19 +105,11 @@ def architecture(actor: nn.Module, role: str, inputs: Sequence[str]) -> dict[str
     # the rebuilt network must hold exactly the exported tensors (checked here, at export, not first at infer)
     with torch.device("meta"):
         rebuilt = WeightsAgent(arch, "architecture")
-    want = {k: tuple(v.shape) for k, v in actor.state_dict().items()}
-    got = {k: tuple(v.shape) for k, v in rebuilt.state_dict().items()}
-    if want != got:
-        diff = sorted(set(want.items()) ^ set(got.items()))[:3]
-        raise RuntimeError(f"architecture: the rebuilt network differs from the exported one ({diff})")
+    check_rebuilt(actor, rebuilt)
     return arch
 
 
-def _int(arch: Mapping[str, Any], key: str, where: str, minimum: int, maximum: int) -> int:
-    value = arch.get(key)
-    if isinstance(value, bool) or not isinstance(value, int) or not minimum <= value <= maximum:
-        raise ConfigError(f"{where}.{key}: expected an integer in [{minimum}, {maximum}], got {value!r}")
-    return value
+_int = arch_int
 
 
 def _ints(arch: Mapping[str, Any], key: str, where: str, length: tuple[int, int], bounds: tuple[int, int]) -> list[int]:

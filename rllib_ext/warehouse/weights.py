@@ -53,7 +53,7 @@ import torch
 from torch import nn
 
 from envs.common.config import ConfigError
-from rllib_ext.deploy import ARTEFACT_FILE, fit_tensors, load_tensors
+from rllib_ext.deploy import ARTEFACT_FILE, arch_int, check_rebuilt, fit_tensors, load_tensors
 from rllib_ext.layers import mask_logits, mlp
 from rllib_ext.sizes import MAX_LAYERS, MAX_WIDTH
 
@@ -132,11 +132,7 @@ def architecture(actor: nn.Module, module_id: str) -> dict[str, Any]:
         }
     with torch.device("meta"):
         rebuilt = build_network(arch, module_id, "architecture")
-    want = {k: tuple(v.shape) for k, v in actor.state_dict().items()}
-    got = {k: tuple(v.shape) for k, v in rebuilt.state_dict().items()}
-    if want != got:
-        diff = sorted(set(want.items()) ^ set(got.items()))[:3]
-        raise RuntimeError(f"architecture: the rebuilt {module_id} network differs from the exported one ({diff})")
+    check_rebuilt(actor, rebuilt, f"{module_id} network")
     return arch
 
 
@@ -155,10 +151,7 @@ def _check_keys(arch: Any, kind: str, where: str) -> None:
 
 
 def _int(arch: Mapping[str, Any], key: str, where: str, maximum: int = MAX_DIM) -> int:
-    value = arch.get(key)
-    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= maximum:
-        raise ConfigError(f"{where}.{key}: expected an integer in [1, {maximum}], got {value!r}")
-    return value
+    return arch_int(arch, key, where, 1, maximum)
 
 
 def _hidden(arch: Mapping[str, Any], where: str) -> list[int]:
