@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 import torch
 
+from tests.rllib.artefact_edits import arch_edit
 from tests.rllib.test_binpack_lifecycle import cli, trained  # noqa: F401  (the shared trained checkpoint)
 from tests.rllib.test_lifecycle_export import BLOCK_RAY
 
@@ -185,14 +186,7 @@ def test_weights_only_infer_runs_without_ray(trained):  # noqa: F811
 
 
 def _arch(field, value):
-    def edit(meta, out):
-        arch = meta["modules"][MODULE]["weights"]["architecture"]
-        if value is KeyError:
-            del arch[field]
-        else:
-            arch[field] = value
-
-    return edit
+    return arch_edit(MODULE, field, value)
 
 
 def _no_architecture(meta, out):

@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 import torch
 
+from tests.rllib.artefact_edits import arch_edit
 from tests.rllib.test_referential_lifecycle import CLI, MNIST, NO_RAY, REPO, parallel
 
 pytestmark = pytest.mark.slow
@@ -246,15 +247,7 @@ def test_weights_only_plays_the_files_tensors_and_loads_no_program_or_pickle(art
     assert rc == 2 and "an artefact program or pickle was loaded" in err, err
 
 
-def _arch(agent, field, value):
-    def edit(meta, out):
-        arch = meta["modules"][agent]["weights"]["architecture"]
-        if value is KeyError:
-            del arch[field]
-        else:
-            arch[field] = value
-
-    return edit
+_arch = arch_edit
 
 
 def _trunk(agent, field, value):

@@ -31,6 +31,7 @@ from rllib_ext.experiment import load_experiment
 from rllib_ext.export import export, file_hashes
 from rllib_ext.warehouse.deploy import ExportedWarehousePolicy
 from rllib_ext.warehouse.weights import MANAGER_KIND, MAX_DIM, WORKER_KIND, WeightsModule
+from tests.rllib.artefact_edits import arch_edit
 from tests.rllib.test_lifecycle_export import BLOCK_RAY  # the CLI where `import ray` fails
 
 #: Prepended to BLOCK_RAY: a CLI in which loading a TorchScript program or a pickle fails too.
@@ -285,15 +286,7 @@ def test_an_absurd_architecture_is_refused_before_anything_is_allocated(artefact
     assert grown_mib < 256, f"the peak memory grew by {grown_mib:.0f} MiB"
 
 
-def _arch(module, field, value):
-    def edit(meta, out):
-        arch = meta["modules"][module]["weights"]["architecture"]
-        if value is KeyError:
-            del arch[field]
-        else:
-            arch[field] = value
-
-    return edit
+_arch = arch_edit
 
 
 def _tensor(module, name, change):
