@@ -49,6 +49,20 @@ def log(msg: str) -> None:
     print(msg, flush=True)
 
 
+def save_atomically(algo, path: Path) -> None:
+    """Save into a sibling folder, then swap it in: a run killed mid-save keeps the previous checkpoint."""
+    import shutil
+
+    tmp = path.with_name(path.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    algo.save(str(tmp))
+    old = path.with_name(path.name + ".old")
+    if path.exists():
+        path.rename(old)
+    tmp.rename(path)
+    shutil.rmtree(old, ignore_errors=True)
+
+
 def train(args) -> Path:
     import ray
 
@@ -71,8 +85,16 @@ def train(args) -> Path:
             section = experiment.sections["algorithm"]
             algo.ranked_reward = RankedReward(section.buffer_size, section.alpha, section.buffer_eviction)
             log("Ranked-Reward buffer emptied")
-    start = time.perf_counter()
+    # the per-iteration history is appended as it goes (history.jsonl), so an interrupted run keeps it;
+    # a resumed run keeps the rows up to the iteration it restored and continues the wall-clock count
+    log_path = out / "history.jsonl"
     history = []
+    if args.resume and log_path.exists():
+        rows = [json.loads(line) for line in log_path.read_text().splitlines() if line.strip()]
+        history = [r for r in rows if r["iteration"] <= algo.iteration]
+    log_path.write_text("".join(json.dumps(r) + "\n" for r in history))
+    offset = history[-1]["wall_s"] if history else 0.0
+    start = time.perf_counter() - offset
     while algo.iteration < iterations and time.perf_counter() - start < 60 * args.minutes:
         result = algo.train()
         runners, az = result["env_runners"], result.get("alphazero", {})
@@ -89,9 +111,11 @@ def train(args) -> Path:
             "policy_loss": float(learner.get("policy_loss", float("nan"))),
         }
         history.append(row)
+        with log_path.open("a") as fh:
+            fh.write(json.dumps(row) + "\n")
         log(json.dumps(row))
         if algo.iteration % args.checkpoint_every == 0:
-            algo.save(str(out / "checkpoint_latest"))
+            save_atomically(algo, out / "checkpoint_latest")
     final = out / "checkpoint_final"
     algo.save(str(final))
     (out / "training_history.json").write_text(json.dumps(history, indent=1))
