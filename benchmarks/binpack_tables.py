@@ -38,11 +38,24 @@ def _log_line(work: Path, text: str) -> None:
         f.write(f"{text}, load {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}\n")
 
 
+def _alive(pid_file: Path) -> bool:
+    try:
+        os.kill(int(pid_file.read_text()), 0)
+    except (FileNotFoundError, ValueError, ProcessLookupError):
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
 def train_seed(work: Path, seed: int) -> int:
-    """Train one seed to the config's iterations (resumed from ``checkpoint_latest`` when there is one)."""
+    """Train one seed to the config's iterations (resumed from ``checkpoint_latest`` when there is one);
+    writes ``seed<N>.done`` and its ``log.txt`` line when it finishes."""
     from binpack_alphazero import train
 
     out = work / f"seed{seed}"
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "pid").write_text(str(os.getpid()))
     latest = out / "checkpoint_latest"
     args = argparse.Namespace(
         config=str(CONFIG),
@@ -53,39 +66,38 @@ def train_seed(work: Path, seed: int) -> int:
         resume=str(latest) if latest.exists() else None,
         reset_buffer=False,
     )
+    started = time.time()
     train(args)
+    _log_line(work, f"seed{seed}: {time.time() - started:.0f} s in this process")
+    (work / f"seed{seed}.done").touch()
     return 0
 
 
 def run(work: Path, seeds: list[int], parallel: int) -> int:
-    """Train every seed not yet done, ``parallel`` processes at a time; returns the first failure's status."""
+    """Train every seed not yet done, ``parallel`` at a time (counting seeds another ``run`` is training);
+    returns the first failure's exit status."""
     work.mkdir(parents=True, exist_ok=True)
-    todo = [s for s in seeds if not (work / f"seed{s}.done").exists()]
-    running: dict[int, tuple[subprocess.Popen, float]] = {}
-    failed = 0
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    while todo or running:
-        while todo and len(running) < parallel and not failed:
-            seed = todo.pop(0)
+    mine: dict[int, subprocess.Popen] = {}
+    while True:
+        for seed, proc in list(mine.items()):
+            if proc.poll() is not None:
+                del mine[seed]
+                if proc.returncode != 0:
+                    _log_line(work, f"seed{seed}: rc {proc.returncode}")
+                    return proc.returncode
+        todo = [s for s in seeds if not (work / f"seed{s}.done").exists()]
+        busy = [s for s in todo if s in mine or _alive(work / f"seed{s}" / "pid")]
+        if not todo:
+            return 0
+        for seed in [s for s in todo if s not in busy][: max(0, parallel - len(busy))]:
             (work / f"seed{seed}").mkdir(exist_ok=True)
             log = (work / f"seed{seed}" / "train.log").open("a")
             cmd = [sys.executable, __file__, "train-seed", "--work", str(work), "--seed", str(seed)]
             print(f"[binpack_tables] seed {seed}: {' '.join(cmd)}", file=sys.stderr, flush=True)
-            proc = subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, env=env)
-            running[seed] = (proc, time.time())
-        if not running:
-            break
+            mine[seed] = subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, env=env)
+            (work / f"seed{seed}" / "pid").write_text(str(mine[seed].pid))
         time.sleep(5)
-        for seed, (proc, started) in list(running.items()):
-            if proc.poll() is None:
-                continue
-            del running[seed]
-            _log_line(work, f"seed{seed}: rc {proc.returncode}, {time.time() - started:.0f} s")
-            if proc.returncode == 0:
-                (work / f"seed{seed}.done").touch()
-            else:
-                failed = failed or proc.returncode
-    return failed
 
 
 def main() -> int:
