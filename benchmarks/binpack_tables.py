@@ -338,7 +338,7 @@ def tables(raw: dict, curves: dict) -> str:
         )
     lines += [
         "",
-        "**Per seed** (r̄ / P(opt); validation `episode_seeds(1, 100)`, then test):",
+        "**Per seed** (r̄ / P(opt) / share failed; validation `episode_seeds(1, 100)`, then test):",
         "",
         "| policy | " + " | ".join(f"seed {s}" for s in seeds) + " |",
         "|---|" + "---|" * len(seeds),
@@ -347,7 +347,9 @@ def tables(raw: dict, curves: dict) -> str:
         for policy in LEARNED:
             r = _per_seed(raw, set_name, policy, "mean_reward")
             p = _per_seed(raw, set_name, policy, "optimality_ratio")
-            lines.append(f"| {policy} ({set_name}) | " + " | ".join(f"{r[s]:.3f} / {p[s]:.2f}" for s in seeds) + " |")
+            f = _per_seed(raw, set_name, policy, "failed")
+            cells = " | ".join(f"{r[s]:.3f} / {p[s]:.2f} / {f[s]:.2f}" for s in seeds)
+            lines.append(f"| {policy} ({set_name}) | {cells} |")
     lines += [
         "",
         "**Table 3.3, fixed-demand sites, zero-shot** (the synthetic-trained networks, not trained on the sites; "
@@ -379,7 +381,7 @@ def tables(raw: dict, curves: dict) -> str:
     lines += [
         "",
         "**Self-play during training** (20 games per iteration, 200 simulations, moves sampled by visit counts "
-        "until iteration 50, then the most visited), P(opt) averaged over blocks of 50 iterations and over seeds:",
+        "until iteration 50, then the most visited), P(opt) averaged over blocks of 50 iterations, per seed; the wall-clock is the training time of each seed, 3 seeds at a time on the 2 cores (with one other job on the machine):",
         "",
     ]
     runs = curves["curves"]

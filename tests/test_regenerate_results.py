@@ -127,3 +127,32 @@ def test_committed_table36_actors_reproduce_their_raw_episodes():
                 assert m[name] == pytest.approx(record[name], rel=1e-9), (trial["method"], trial["topology"], name)
         checked += 1
     assert checked >= 8, f"only {checked} seed-0 trials committed (4 methods x 2 topologies expected)"
+
+
+def test_regenerate_binpack_alphazero_tables_from_raw_data():
+    check_page("benchmarks/binpack_tables.py", "report")
+
+
+def test_committed_alphazero_networks_reproduce_their_raw_instances():
+    """Tables 3.2/3.3's raw instances are what the committed networks do: every committed seed's artefact,
+    run without Ray and from its plain tensors with the search it was exported with (the thesis search),
+    packs the first 3 test instances as its records say."""
+    import json
+
+    import pytest
+
+    from rllib_ext.deploy import infer
+
+    data = REPO / "docs" / "results" / "binpack" / "alphazero"
+    raw = json.loads((data / "raw.json").read_text())
+    seeds = sorted({r["train_seed"] for r in raw["records"] if r["train_seed"] is not None})
+    assert seeds, "no AlphaZero raw data committed"
+    for seed in seeds:
+        result = infer(data / "artefacts" / f"seed{seed}", "binpack", None, episodes=3, seed=0, weights_only=True)
+        records = [
+            r for r in raw["records"] if (r["set"], r["policy"], r["train_seed"]) == ("test", "thesis search", seed)
+        ][:3]
+        assert len(records) == 3
+        for name in ("mean_reward", "utilisation", "optimality_ratio"):
+            expected = sum(r[name] for r in records) / 3
+            assert result["metrics"][name]["mean"] == pytest.approx(expected, abs=2e-6), (seed, name)
