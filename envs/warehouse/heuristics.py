@@ -13,7 +13,9 @@ Follow-Me (``fm``)
     (its position when the picker is at rest); an AGV whose order is complete
     drives to the nearest packing station, delivers, takes the next order and
     rejoins its picker. The route is recomputed when new order-lines join the
-    group; a picked line is just dropped from it.
+    group; a picked line is just dropped from it. Optional constructor arguments
+    (``follow``, ``wait``, ``serve``, ``assign``, ``replan``; see :class:`FollowMe`)
+    give other readings of thesis 4.3.2; their defaults are the behaviour above.
 
 Pick-Don't-Move (``pdm``)
     Picker ``p`` owns a zone: a contiguous group of whole aisles (aisles split
@@ -106,10 +108,70 @@ class _EpisodeHeuristic:
         return np.full(core.W, -1, dtype=np.int64)
 
 
+def _option(name: str, value, allowed: tuple[str, ...]) -> str:
+    """``value`` if it is one of ``allowed``, else ValueError naming the option ``name``."""
+    if value not in allowed:
+        choices = ", ".join(repr(a) for a in allowed[:-1]) + f" or {allowed[-1]!r}"
+        raise ValueError(f"{name}: {value!r} is not {choices}")
+    return value
+
+
 class FollowMe(_EpisodeHeuristic):
-    """Follow-Me (thesis 4.3.2): AGVs follow their picker along the TSP route of their concatenated orders."""
+    """Follow-Me (thesis 4.3.2): AGVs follow their picker along the TSP route of their concatenated orders.
+
+    The defaults are the Follow-Me described in the module docstring. The options are
+    alternative readings of thesis 4.3.2, kept to find out which one (if any) reproduces
+    the thesis's Table 4.1 row (``benchmarks/warehouse_fm_calibration.py``):
+
+    ``follow``
+        ``target``: an AGV at rest heads for its picker's target; ``position``: for the
+        picker's current location (it trails the picker by at least one decision).
+    ``wait``
+        ``none``: the picker moves on as soon as no AGV of its group needs the current
+        location; ``convoy``: it also waits until every AGV of its group holding an order
+        stands at rest at its location (it waits for each delivery round trip; AGVs
+        stay with a picker that is busy loading instead of going ahead);
+        ``wave``: it routes the open lines of its group as one batch and starts the
+        next batch only once that batch is picked and every AGV of its group holding an
+        order has open lines again (lines received during a batch wait for the next one).
+    ``serve``
+        ``all``: one route through the lines of all of the picker's AGVs; ``one``: the
+        picker serves one AGV at a time (the nearest of its group with open lines, kept
+        until that order is complete); the others follow.
+    ``assign``
+        ``fixed``: AGV ``v`` belongs to picker ``v mod P``; ``least_loaded``: an AGV that
+        receives an order joins the picker whose group has the fewest open lines (ties:
+        nearest, then lowest index); ``nearest``: the picker nearest to the AGV then.
+    ``replan``
+        ``merge``: new lines re-route all open lines of the group by TSP; ``append``: the
+        route so far is kept and the new lines are routed after its last stop.
+    """
 
     name = "fm"
+    FOLLOW = ("target", "position")
+    WAIT = ("none", "convoy", "wave")
+    SERVE = ("all", "one")
+    ASSIGN = ("fixed", "least_loaded", "nearest")
+    REPLAN = ("merge", "append")
+
+    def __init__(
+        self,
+        follow: str = "target",
+        wait: str = "none",
+        serve: str = "all",
+        assign: str = "fixed",
+        replan: str = "merge",
+    ):
+        self.follow = _option("follow", follow, self.FOLLOW)
+        self.wait = _option("wait", wait, self.WAIT)
+        self.serve = _option("serve", serve, self.SERVE)
+        self.assign = _option("assign", assign, self.ASSIGN)
+        self.replan = _option("replan", replan, self.REPLAN)
+
+    @property
+    def options(self) -> dict[str, str]:
+        """The constructor options, for reports."""
+        return {k: getattr(self, k) for k in ("follow", "wait", "serve", "assign", "replan")}
 
     def reset(self, core: WarehouseCore) -> None:
         V, P = core.V, core.P
@@ -117,6 +179,9 @@ class FollowMe(_EpisodeHeuristic):
         self.group = [np.flatnonzero(self.picker_of == p) for p in range(P)]
         self.route: list[list[int]] = [[] for _ in range(P)]
         self.known: list[set[int]] = [set() for _ in range(P)]
+        self.order_seen = np.full(V, -2, dtype=np.int64)
+        self.serving = np.full(P, -1, dtype=np.int64)
+        self.batch: list[set[int]] = [set() for _ in range(P)]
 
     def _needed(self, core: WarehouseCore, p: int) -> dict[int, list[int]]:
         """Open item locations of picker ``p``'s AGVs -> the AGVs needing them."""
@@ -126,26 +191,86 @@ class FollowMe(_EpisodeHeuristic):
                 out.setdefault(int(loc), []).append(int(v))
         return out
 
+    def _reassign(self, core: WarehouseCore) -> None:
+        """``assign`` other than ``fixed``: AGVs that received an order since the last decision pick a picker."""
+        new = np.flatnonzero((core.order_id != self.order_seen) & (core.order_id >= 0))
+        self.order_seen = core.order_id.copy()
+        if new.size == 0:
+            return
+        V, P = core.V, core.P
+        pickers = core.node[V:]
+        open_lines = core.need.sum(axis=1)
+        load = np.zeros(P, dtype=np.int64)
+        settled = np.setdiff1d(np.arange(V), new)
+        np.add.at(load, self.picker_of[settled], open_lines[settled])
+        for v in new:
+            d = core.dist[core.node[v], pickers].astype(np.int64)
+            if self.assign == "least_loaded":
+                p = int(np.lexsort((np.arange(P), d, load))[0])
+            else:
+                p = int(np.lexsort((np.arange(P), d))[0])
+            self.picker_of[v] = p
+            load[p] += open_lines[v]
+        self.group = [np.flatnonzero(self.picker_of == p) for p in range(P)]
+
+    def _served(self, core: WarehouseCore, p: int, here: int) -> int:
+        """``serve="one"``: the AGV picker ``p`` serves now (``-1``: none of its AGVs has open lines)."""
+        s = int(self.serving[p])
+        if s >= 0 and self.picker_of[s] == p and core.need[s].any():
+            return s
+        cand = [int(v) for v in self.group[p] if core.need[v].any()]
+        s = min(cand, key=lambda v: (int(core.dist[core.node[v], here]), v)) if cand else -1
+        self.serving[p] = s
+        return s
+
+    def _batch(self, core: WarehouseCore, p: int, needed: dict[int, list[int]]) -> dict[int, list[int]]:
+        """``wait="wave"``: the open lines of the current batch (a new batch once the last one is picked)."""
+        batch = self.batch[p] & set(needed)
+        if not batch:
+            holding = [v for v in self.group[p] if core.order_id[v] >= 0]
+            if all(core.need[v].any() for v in holding):
+                batch = set(needed)
+        self.batch[p] = batch
+        return {loc: needed[loc] for loc in batch}
+
+    def _present(self, core: WarehouseCore, p: int, here: int) -> bool:
+        """``wait="convoy"``: every AGV of picker ``p``'s group holding an order is at rest at ``here``."""
+        return all(core.node[v] == here and core.target[v] < 0 for v in self.group[p] if core.order_id[v] >= 0)
+
     def __call__(self, core: WarehouseCore) -> np.ndarray:
         targets = self._begin(core)
         V = core.V
         rest = core.target < 0
         node = core.node
+        if self.assign != "fixed":
+            self._reassign(core)
         for p in range(core.P):
             w = V + p
             if not rest[w]:
                 continue
             needed = self._needed(core, p)
             here = int(node[w])
+            if self.serve == "one":
+                s = self._served(core, p, here)
+                needed = {loc: [s] for loc, agvs in needed.items() if s in agvs}
+            if self.wait == "wave":
+                needed = self._batch(core, p, needed)
             # Wait where an AGV of the group still has to be loaded.
             if here in needed:
                 targets[w] = here
                 continue
+            if self.wait == "convoy" and not self._present(core, p, here):
+                targets[w] = here
+                continue
             keys = set(needed)
-            if keys - self.known[p]:
+            new = keys - self.known[p]
+            if new and self.replan == "merge":
                 self.route[p] = tsp_route(core.dist, here, keys)
             else:
                 self.route[p] = [s for s in self.route[p] if s in keys]
+                if new:
+                    start = self.route[p][-1] if self.route[p] else here
+                    self.route[p] += tsp_route(core.dist, start, sorted(new))
             self.known[p] = keys
             targets[w] = self.route[p][0] if self.route[p] else here
         complete = core.order_complete()
@@ -157,8 +282,14 @@ class FollowMe(_EpisodeHeuristic):
                 targets[v] = here
             else:
                 w = V + int(self.picker_of[v])
-                # Follow the picker: its target, or where it stands (decided this step above).
-                lead = targets[w] if rest[w] else core.target[w]
+                if self.follow == "position":
+                    lead = core.location_of_node[node[w]]
+                elif self.wait == "convoy" and core.hold[w] > 0:
+                    # The convoy stays together: a picker busy loading keeps its AGVs where it is.
+                    lead = node[w]
+                else:
+                    # Follow the picker: its target, or where it stands (decided this step above).
+                    lead = targets[w] if rest[w] else core.target[w]
                 targets[v] = int(lead)
         return targets
 
@@ -270,9 +401,12 @@ ALIASES = {
 }
 
 
-def make_policy(name: str):
-    """A fresh heuristic policy object for ``name`` (``fm``/``follow_me`` or ``pdm``/``pick_dont_move``)."""
+def make_policy(name: str, **options):
+    """A fresh heuristic policy object for ``name`` (``fm``/``follow_me`` or ``pdm``/``pick_dont_move``).
+
+    ``options`` go to the heuristic's constructor (e.g. ``make_policy("fm", wait="convoy")``,
+    ``make_policy("pdm", trigger="arrived")``); none gives the documented defaults."""
     key = ALIASES.get(name)
     if key is None:
         raise ValueError(f"policy: {name!r} is not a warehouse heuristic; choose from {sorted(ALIASES)}")
-    return HEURISTICS[key]()
+    return HEURISTICS[key](**options)
