@@ -381,7 +381,7 @@ def tables(raw: dict, curves: dict) -> str:
     lines += [
         "",
         "**Self-play during training** (20 games per iteration, 200 simulations, moves sampled by visit counts "
-        "until iteration 50, then the most visited), P(opt) averaged over blocks of 50 iterations, per seed; the wall-clock is the training time of each seed, 3 seeds at a time on the 2 cores (with one other job on the machine):",
+        "until iteration 50, then the most visited), P(opt) averaged over blocks of 50 iterations, per seed; the wall-clock is the training time of each seed on the 2 cores (seeds 0-2 three at a time, seeds 3-4 two at a time; other jobs beside them, see the budget below):",
         "",
     ]
     runs = curves["curves"]
