@@ -29,7 +29,8 @@ import sys
 import time
 from pathlib import Path
 
-from results_page import rewrite_between
+from results_page import rewrite_between, seed_stats
+from sweeps import log as log_line
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "tune_configs" / "binpack" / "alphazero.yaml"
@@ -69,12 +70,6 @@ BASELINES = ("hvraa", "lego", "mcts", "mcts, keep best")
 METRICS = ("mean_reward", "optimality_ratio", "utilisation", "used_height", "failed")
 
 
-def _log_line(work: Path, text: str) -> None:
-    load = os.getloadavg()
-    with (work / "log.txt").open("a") as f:
-        f.write(f"{text}, load {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}\n")
-
-
 def _alive(pid_file: Path) -> bool:
     try:
         os.kill(int(pid_file.read_text()), 0)
@@ -105,7 +100,7 @@ def train_seed(work: Path, seed: int) -> int:
     )
     started = time.time()
     train(args)
-    _log_line(work, f"seed{seed}: {time.time() - started:.0f} s in this process")
+    log_line(work, f"seed{seed}", 0, time.time() - started)
     (work / f"seed{seed}.done").touch()
     return 0
 
@@ -116,12 +111,13 @@ def run(work: Path, seeds: list[int], parallel: int) -> int:
     work.mkdir(parents=True, exist_ok=True)
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     mine: dict[int, subprocess.Popen] = {}
+    started: dict[int, float] = {}
     while True:
         for seed, proc in list(mine.items()):
             if proc.poll() is not None:
                 del mine[seed]
                 if proc.returncode != 0:
-                    _log_line(work, f"seed{seed}: rc {proc.returncode}")
+                    log_line(work, f"seed{seed}", proc.returncode, time.time() - started[seed])
                     return proc.returncode
         todo = [s for s in seeds if not (work / f"seed{s}.done").exists()]
         busy = [s for s in todo if s in mine or _alive(work / f"seed{s}" / "pid")]
@@ -132,6 +128,7 @@ def run(work: Path, seeds: list[int], parallel: int) -> int:
             log = (work / f"seed{seed}" / "train.log").open("a")
             cmd = [sys.executable, __file__, "train-seed", "--work", str(work), "--seed", str(seed)]
             print(f"[binpack_tables] seed {seed}: {' '.join(cmd)}", file=sys.stderr, flush=True)
+            started[seed] = time.time()
             mine[seed] = subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, env=env)
             (work / f"seed{seed}" / "pid").write_text(str(mine[seed].pid))
         time.sleep(5)
@@ -273,13 +270,7 @@ def _mean(xs: list[float]) -> float:
 
 
 def _ci(xs: list[float]) -> float:
-    from rllib_ext.plots import t975
-
-    n = len(xs)
-    if n < 2:
-        return float("nan")
-    mu = _mean(xs)
-    return t975(n - 1) * math.sqrt(sum((x - mu) ** 2 for x in xs) / (n - 1)) / math.sqrt(n)
+    return seed_stats(xs)[2]
 
 
 def _per_seed(raw: dict, set_name: str, policy: str, metric: str, first: int | None = None) -> dict:

@@ -35,7 +35,7 @@ import time
 from pathlib import Path
 
 from maintenance_learning import THESIS  # Table 3.6: (availability, maintenance frequency); no commMAAC row
-from results_page import rewrite_between
+from results_page import rewrite_between, seed_stats
 from sweeps import run_sweeps
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -297,17 +297,6 @@ def _mean(xs: list[float]) -> float:
     return sum(xs) / len(xs)
 
 
-def _seed_stats(values: list[float]) -> tuple[float, float, float]:
-    """Mean, std (population, as the thesis's "std over seeds") and 95 % CI half-width (Student t)."""
-    from rllib_ext.plots import t975
-
-    n = len(values)
-    mu = _mean(values)
-    std = math.sqrt(sum((v - mu) ** 2 for v in values) / n)
-    sample_sd = math.sqrt(sum((v - mu) ** 2 for v in values) / (n - 1)) if n > 1 else float("nan")
-    return mu, std, t975(n - 1) * sample_sd / math.sqrt(n) if n > 1 else float("nan")
-
-
 def artefact_dir(row: str, method: str, topology: str, seed: int) -> Path:
     """Where a table trial's exported actor is committed, relative to ``DATA``."""
     base = Path("artefacts") if row == "ours" else Path("artefacts") / row
@@ -359,7 +348,7 @@ def tables(raw: dict, curves: list[dict]) -> str:
                     if not vals:
                         cells.append("–")
                         continue
-                    mu, sd, ci = _seed_stats(vals)
+                    mu, sd, ci = seed_stats(vals)
                     cells.append(f"{mu:.{d}f} ± {sd:.{d}f} [±{ci:.{d}f}]")
             if n:
                 lines.append(f"| {method} ({label}) | {n} | " + " | ".join(cells) + " |")

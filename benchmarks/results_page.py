@@ -6,6 +6,7 @@ this directory on ``sys.path``).
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 
@@ -24,3 +25,15 @@ def rewrite_between(doc: Path, begin: str, end: str, body: str, check: bool, hin
         return 0
     doc.write_text(new)
     return 0
+
+
+def seed_stats(values: list[float]) -> tuple[float, float, float]:
+    """Mean, std (population, as the thesis's "std over seeds") and 95 % CI half-width (Student t; nan for
+    one value) of per-seed values."""
+    from rllib_ext.plots import t975
+
+    n = len(values)
+    mu = sum(values) / n
+    std = math.sqrt(sum((v - mu) ** 2 for v in values) / n)
+    sample_sd = math.sqrt(sum((v - mu) ** 2 for v in values) / (n - 1)) if n > 1 else float("nan")
+    return mu, std, t975(n - 1) * sample_sd / math.sqrt(n) if n > 1 else float("nan")
