@@ -1,9 +1,11 @@
 """Shared pytest fixtures for coopmarl."""
 
 import json
+import math
 import os
 import subprocess
 import sys
+from collections import defaultdict
 from pathlib import Path
 
 import pytest
@@ -15,6 +17,64 @@ REPO = Path(__file__).resolve().parents[1]
 # OMP_NUM_THREADS=1): in-process trainings otherwise take a thread per core, which on 2 cores shared with
 # Ray's processes made an AlphaZero self-play iteration 13x slower (tests/rllib/test_alphazero_runners.py).
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+#: Seconds each test file took in a recorded run of the suite, used only to schedule files under ``pytest -n 2`` (what
+#: ``.ci/run`` runs): the longest start first, so that no long file is left to run alone at the end. Refresh with
+#: ``COOPMARL_RECORD_DURATIONS=tests/durations.json pytest tests``; a file missing from it is scheduled first.
+DURATIONS = REPO / "tests" / "durations.json"
+
+#: Files that share one xdist work unit, because they share a session fixture that is costly to build (each
+#: worker that runs one of them would build it again).
+SHARED_UNITS = {
+    "maintenance_checkpoints": (
+        "tests/cli/test_bad_inputs.py",
+        "tests/rllib/test_artefact_trust.py",
+        "tests/rllib/test_lifecycle_export.py",
+    ),
+}
+
+
+def _test_file(nodeid: str) -> str:
+    return nodeid.split("::", 1)[0]
+
+
+def pytest_collection_modifyitems(config, items):
+    """Order files by their recorded cost, longest first (a stable sort: tests keep their order inside a file),
+    and make each file one xdist work unit (``--dist loadgroup``), merged where :data:`SHARED_UNITS` says."""
+    seconds = json.loads(DURATIONS.read_text()) if DURATIONS.is_file() else {}
+    unit_of = {path: unit for unit, paths in SHARED_UNITS.items() for path in paths}
+    cost: dict[str, float] = defaultdict(float)
+    for path in {_test_file(item.nodeid) for item in items}:
+        cost[unit_of.get(path, path)] += seconds.get(path, math.inf)
+    for item in items:
+        path = _test_file(item.nodeid)
+        item.add_marker(pytest.mark.xdist_group(unit_of.get(path, path)))
+    items.sort(key=lambda item: -cost[unit_of.get(_test_file(item.nodeid), _test_file(item.nodeid))])
+
+
+_RECORD = os.environ.get("COOPMARL_RECORD_DURATIONS")
+_seconds: dict[str, float] = defaultdict(float)
+
+
+def pytest_runtest_logreport(report):
+    if _RECORD:
+        _seconds[_test_file(report.nodeid)] += report.duration  # setup, call and teardown
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if _RECORD and not hasattr(session.config, "workerinput"):  # the controller (or a run without xdist)
+        Path(_RECORD).write_text(json.dumps({k: round(v, 1) for k, v in sorted(_seconds.items())}, indent=1) + "\n")
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _ray_does_not_outlive_its_module():
+    """A test file that leaves a local Ray running (an Algorithm built in the process) does not hand it to the
+    next file on the same worker: a file that starts its own Ray with ``ray.init`` would fail on it."""
+    yield
+    ray = sys.modules.get("ray")
+    if ray is not None and ray.is_initialized():
+        ray.shutdown()
+
 
 #: The actors of :func:`maintenance_checkpoints`, by label: the model section each trial trains.
 _FCN = {"critic": "convmaac", "actor_hidden": [32, 32], "critic_hidden": [32, 32], "gcn_hidden": 16, "use_lstm": False}

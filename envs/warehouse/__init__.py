@@ -7,8 +7,8 @@
 >>> obs, infos = view.reset(seed=0)
 
 Registry protocol (:mod:`envs.registry`): ``CONFIG_CLASS``, ``parallel_env``,
-``BASELINES`` (``fm``, ``pdm``; ``follow_me`` and ``pick_dont_move`` are
-accepted too), ``run_baseline`` and ``plot_baseline``.
+``BASELINES`` (``fm``, ``pdm`` and ``random``, the non-learning floor; ``follow_me``
+and ``pick_dont_move`` are accepted too), ``run_baseline`` and ``plot_baseline``.
 """
 
 from __future__ import annotations
@@ -27,7 +27,15 @@ from envs.warehouse.evaluation import (
     run_episode,
 )
 from envs.warehouse.features import ACTION_FEATURES, SECTOR_FEATURES, WarehouseFeatures
-from envs.warehouse.heuristics import ALIASES, HEURISTICS, FollowMe, PickDontMove, make_policy, tsp_route
+from envs.warehouse.heuristics import (
+    ALIASES,
+    HEURISTICS,
+    FollowMe,
+    PickDontMove,
+    RandomTargets,
+    make_policy,
+    tsp_route,
+)
 from envs.warehouse.hierarchy import (
     EPISODE_METRICS,
     HierarchyConfig,
@@ -67,6 +75,7 @@ __all__ = [
     "ALIASES",
     "FollowMe",
     "PickDontMove",
+    "RandomTargets",
     "make_policy",
     "tsp_route",
     "CoordinateIndex",

@@ -1,4 +1,4 @@
-"""Follow-Me and Pick-Don't-Move, the industry heuristics of thesis 4.3.2.
+"""Follow-Me and Pick-Don't-Move, the industry heuristics of thesis 4.3.2, and a random-target floor.
 
 A policy is an object with ``reset(core)`` and ``__call__(core) -> [W]``
 target location ids (``-1`` for workers that need no decision); it reads the
@@ -389,7 +389,32 @@ class PickDontMove(_EpisodeHeuristic):
         return targets
 
 
-HEURISTICS = {"fm": FollowMe, "pdm": PickDontMove}
+class RandomTargets(_EpisodeHeuristic):
+    """The non-learning floor: every worker at rest picks uniformly among its legal targets
+    (:meth:`WarehouseCore.action_masks`, waiting in place included). Not a thesis heuristic; a learned
+    policy has to beat it to show that it learned anything. Its own generator, seeded with ``seed`` and
+    the core's episode count, so the episodes' orders (the core's generator) are those of any other policy."""
+
+    name = "random"
+
+    def __init__(self, seed: int = 0):
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+            raise ValueError(f"seed: {seed!r} is not an integer")
+        self.seed = int(seed)
+
+    def reset(self, core: WarehouseCore) -> None:
+        self.rng = np.random.default_rng([self.seed, core.episode])
+
+    def __call__(self, core: WarehouseCore) -> np.ndarray:
+        targets = self._begin(core)
+        agv, picker = core.action_masks()
+        masks = list(agv) + list(picker)
+        for w in np.flatnonzero(core.needs_decision()):
+            targets[w] = int(self.rng.choice(np.flatnonzero(masks[w])))
+        return targets
+
+
+HEURISTICS = {"fm": FollowMe, "pdm": PickDontMove, "random": RandomTargets}
 #: Accepted spellings of the heuristic names.
 ALIASES = {
     "fm": "fm",
@@ -398,6 +423,7 @@ ALIASES = {
     "pdm": "pdm",
     "pick_dont_move": "pdm",
     "pick-dont-move": "pdm",
+    "random": "random",
 }
 
 

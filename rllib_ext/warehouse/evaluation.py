@@ -67,8 +67,12 @@ def evaluate_warehouse(
     progress=None,
     plot: str | None = None,
     heuristics: tuple[str, ...] = ("fm", "pdm"),
+    floors: tuple[str, ...] = ("random",),
 ) -> dict[str, Any]:
     """The checkpoint's policy and FM/PDM on the same episode seeds; writes the similarity heatmap PNG.
+
+    ``baselines`` also holds the ``floors``: non-learning policies (uniformly random legal targets) that a
+    policy must beat to have learned anything; they are not drawn in the heatmap.
 
     The PNG goes to ``plot``, by default ``<checkpoint>_picker_similarity.png`` beside the checkpoint.
     """
@@ -102,7 +106,7 @@ def evaluate_warehouse(
         "seed": seed,
         "checkpoint": str(checkpoint),
         "metrics": summarise(per_episode),
-        "baselines": {h: summarise(run_baseline(config, h, seeds)) for h in heuristics},
+        "baselines": {h: summarise(run_baseline(config, h, seeds)) for h in (*heuristics, *floors)},
         "picker_similarity": {k: mean_off_diagonal(v) for k, v in sims.items()},
         "similarity_png": str(plot_path),
         "sector_fallbacks": fallbacks,

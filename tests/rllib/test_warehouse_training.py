@@ -83,7 +83,7 @@ def test_evaluate_reports_table_beside_fm_and_pdm_and_writes_the_heatmap(trained
     )
     assert out.returncode == 0, out.stderr[-3000:]
     result = json.loads(out.stdout)
-    assert set(result["baselines"]) == {"fm", "pdm"}
+    assert set(result["baselines"]) == {"fm", "pdm", "random"}
     for block in [result["metrics"], *result["baselines"].values()]:
         for name in (
             "agv_distance_m",
