@@ -43,13 +43,14 @@ def pytest_collection_modifyitems(config, items):
     and make each file one xdist work unit (``--dist loadgroup``), merged where :data:`SHARED_UNITS` says."""
     seconds = json.loads(DURATIONS.read_text()) if DURATIONS.is_file() else {}
     unit_of = {path: unit for unit, paths in SHARED_UNITS.items() for path in paths}
+    files = {item: _test_file(item.nodeid) for item in items}
     cost: dict[str, float] = defaultdict(float)
-    for path in {_test_file(item.nodeid) for item in items}:
+    for path in set(files.values()):
         cost[unit_of.get(path, path)] += seconds.get(path, math.inf)
-    for item in items:
-        path = _test_file(item.nodeid)
-        item.add_marker(pytest.mark.xdist_group(unit_of.get(path, path)))
-    items.sort(key=lambda item: -cost[unit_of.get(_test_file(item.nodeid), _test_file(item.nodeid))])
+    units = {item: unit_of.get(path, path) for item, path in files.items()}
+    for item, unit in units.items():
+        item.add_marker(pytest.mark.xdist_group(unit))
+    items.sort(key=lambda item: -cost[units[item]])
 
 
 _RECORD = os.environ.get("COOPMARL_RECORD_DURATIONS")

@@ -8,11 +8,7 @@ import pytest
 import envs.warehouse as wh
 from envs.warehouse.evaluation import run_baseline, run_episode
 
-SMALL = wh.WarehouseConfig(
-    aisles=4, bays_per_side=8, cross_aisles=2, bay_width_m=1.0, rack_depth_m=1.0, num_sectors=4,
-    packing_stations=2, idle_spots=2, num_agvs=4, num_pickers=2, num_orders=10, mean_order_lines=3.0,
-    max_order_lines=6, time_limit_s=3600.0,
-)  # fmt: skip
+SMALL = wh.WarehouseConfig(**wh.SMALL)  # tune_configs/warehouse/small.yaml
 
 
 def test_every_target_is_legal_and_the_episode_finishes():
