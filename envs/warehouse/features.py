@@ -195,6 +195,141 @@ class WarehouseFeatures:
                 out[s, 2 + k :] = g.max(axis=0)
         return out
 
+    # ------------------------------------------------ all deciding workers at once
+    def action_features_many(self, c: dict[str, np.ndarray], which: np.ndarray) -> dict[int, np.ndarray]:
+        """:meth:`action_features` of every worker in ``which`` (``{i: [A, 8]}``), in a few array operations.
+
+        The same numbers as the per-worker method (tested for equality); the
+        pieces every AGV or every picker shares are computed once.
+        """
+        core = self.core
+        V, scale = core.V, self.dist_scale
+        which = np.asarray(which, dtype=np.int64)
+        out: dict[int, np.ndarray] = {}
+        tgt = np.where(core.target >= 0, core.target, c["cur"])
+        agvs, pickers = which[which < V], which[which >= V]
+        if agvs.size:
+            A = core.n_locations
+            n = agvs.size
+            rows = np.arange(n)
+            d_me = core.dist[core.node[agvs], :A].astype(np.float32) / scale
+            here = np.zeros((n, A), dtype=np.float32)
+            cur = c["cur"][agvs]
+            ok = cur < A
+            here[rows[ok], cur[ok]] = 1.0
+            lines = core.open_lines()[agvs]
+            keep = lines >= 0
+            open_ = np.zeros((n, A), dtype=np.float32)
+            open_[np.repeat(rows, lines.shape[1])[keep.ravel()], lines[keep]] = 1.0
+            station = np.zeros((n, A), dtype=np.float32)
+            complete = c["complete"][agvs] != 0
+            if complete.any():
+                stations = self.core.layout.stations
+                station[np.ix_(rows[complete], stations[stations < A])] = 1.0
+            picker_eta = core.dist[core.node[V:], :A].min(axis=0).astype(np.float32) / scale
+            t = tgt[V:]
+            pickers_there = np.bincount(t[t < A], minlength=A)[:A].astype(np.float32)
+            feats = np.stack(
+                [
+                    d_me,
+                    here * open_,
+                    here * (1.0 - open_),
+                    open_,
+                    station,
+                    np.broadcast_to(picker_eta, (n, A)),
+                    np.broadcast_to(pickers_there, (n, A)),
+                    open_ * picker_eta,
+                ],
+                axis=2,
+            )
+            out.update(zip(agvs.tolist(), feats))
+        if pickers.size:
+            A = core.n_items
+            n = pickers.size
+            rows = np.arange(n)
+            d_me = core.dist[core.node[pickers], :A].astype(np.float32) / scale
+            here = np.zeros((n, A), dtype=np.float32)
+            cur = c["cur"][pickers]
+            ok = cur < A
+            here[rows[ok], cur[ok]] = 1.0
+            waiting = np.zeros(A, dtype=np.float32)
+            heading = np.zeros(A, dtype=np.float32)
+            eta = np.full(A, np.inf, dtype=np.float32)
+            for v in range(V):  # the AGVs' requests: shared by every picker
+                loc = int(tgt[v])
+                if loc >= A or not (core.need[v] & (core.order_items[v] == loc)).any():
+                    continue
+                if core.target[v] < 0:
+                    waiting[loc] += 1.0
+                    eta[loc] = 0.0
+                else:
+                    heading[loc] += 1.0
+                    eta[loc] = min(eta[loc], core.remaining[v] / scale)
+            requested = ((waiting + heading) > 0).astype(np.float32)
+            meet = np.where(requested > 0, np.minimum(np.maximum(d_me, eta), 1.0), 1.0).astype(np.float32)
+            t = tgt[V:]
+            there = np.bincount(t[t < A], minlength=A)[:A].astype(np.float32)
+            others_there = np.repeat(there[None], n, axis=0)
+            own = tgt[pickers]
+            ok = own < A
+            others_there[rows[ok], own[ok]] -= 1.0
+            feats = np.stack(
+                [
+                    d_me,
+                    here,
+                    here * (waiting > 0),
+                    np.broadcast_to(waiting, (n, A)),
+                    np.broadcast_to(heading, (n, A)),
+                    meet,
+                    others_there,
+                    np.broadcast_to(requested, (n, A)),
+                ],
+                axis=2,
+            )
+            out.update(zip(pickers.tolist(), feats))
+        return out
+
+    def sector_counts(self, legal: np.ndarray) -> np.ndarray:
+        """``[S]`` legal targets per sector (``legal`` a bool mask over a worker's targets)."""
+        return np.bincount(self.sector[: legal.size][legal], minlength=self.S)
+
+    def sector_features_many(
+        self, feats: dict[int, np.ndarray], masks: list[np.ndarray], which: np.ndarray
+    ) -> dict[int, np.ndarray]:
+        """:meth:`sector_features` of every worker in ``which``, from :meth:`action_features_many`'s output.
+
+        Only the legal targets are read (a handful per worker): every
+        (worker, legal target) pair is keyed by (worker, sector), sorted, and
+        reduced per key with ``reduceat`` (the same numbers as the per-worker
+        method, tested for equality).
+        """
+        out: dict[int, np.ndarray] = {}
+        k, S = ACTION_FEATURES, self.S
+        idx = np.asarray(which, dtype=np.int64).tolist()
+        if not idx:
+            return out
+        # every (worker, legal target) pair, keyed by (row, sector) and sorted so each key is one run
+        rows, targets = [], []
+        for r, i in enumerate(idx):
+            t = np.flatnonzero(masks[i])
+            rows.append(np.full(t.size, r, dtype=np.int64))
+            targets.append(t)
+        row, tgt = np.concatenate(rows), np.concatenate(targets)
+        vals = np.concatenate([feats[i][t] for i, t in zip(idx, targets)])  # [pairs, k]
+        key = row * S + self.sector[tgt]
+        order = np.argsort(key, kind="stable")
+        key, vals = key[order], vals[order]
+        res = np.zeros((len(idx) * S, SECTOR_FEATURES), dtype=np.float32)
+        res[:, 0] = np.repeat(np.asarray(idx) < self.core.V, S).astype(np.float32)
+        if key.size:
+            starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+            runs = key[starts]
+            res[runs, 1] = np.diff(np.r_[starts, key.size]) / 10.0
+            res[runs, 2 : 2 + k] = np.minimum.reduceat(vals, starts, axis=0)
+            res[runs, 2 + k :] = np.maximum.reduceat(vals, starts, axis=0)
+        out.update(zip(idx, res.reshape(len(idx), S, SECTOR_FEATURES)))
+        return out
+
     def distances(self, i: int) -> np.ndarray:
         core = self.core
         return (core.dist[core.node[i], : int(core.max_target[i])] / self.dist_scale).astype(np.float32)

@@ -171,6 +171,7 @@ class WarehouseHierarchy:
         self.pending: np.ndarray = np.zeros(0, dtype=np.int64)
         """Indices of the workers whose decision is under way (their heads or they are in the obs dict)."""
         self.phase = "manager"
+        self._cache: dict[str, Any] | None = None
         self.warehouse_steps = 0
         self.fallbacks = 0
         self.total_warehouse_steps = 0
@@ -219,6 +220,7 @@ class WarehouseHierarchy:
         if episode_seed is None:
             episode_seed = int(self._seed_rng.integers(2**31))
         self.core.reset(int(episode_seed))
+        self._cache = None
         self.agents = list(self.possible_agents)
         self.warehouse_steps = 0
         self.fallbacks = 0
@@ -291,6 +293,7 @@ class WarehouseHierarchy:
         targets = np.full(core.W, -1, dtype=np.int64)
         targets[self.pending] = self._chosen(action_dict, self.workers)
         offset = self.config.reward_offset
+        self._cache = None
         rewards = core.step(targets).astype(np.float64) + offset
         self.warehouse_steps += 1
         self.total_warehouse_steps += 1
@@ -330,34 +333,51 @@ class WarehouseHierarchy:
         return obs, rewards, terminateds, truncateds, infos
 
     # ---------------------------------------------------------- observation
+    def _point(self, which: np.ndarray) -> dict[str, Any]:
+        """The shared pieces of this decision point (features, masks; per-target features of ``which``).
+
+        The core does not move between a manager step and the worker step that
+        follows it, so both phases of one decision point read one cache
+        (cleared whenever the core steps or resets).
+        """
+        point = self._cache
+        if point is None:
+            f = self.features
+            point = self._cache = {"c": f.common(), "masks": self.legal_masks(), "feats": {}}
+        if self.config.action_features:
+            missing = [i for i in np.asarray(which).tolist() if i not in point["feats"]]
+            if missing:
+                point["feats"].update(self.features.action_features_many(point["c"], np.asarray(missing)))
+        return point
+
     def _manager_obs(self, which: np.ndarray | None = None):
         f = self.features
         which = self.pending if which is None else which
-        c = f.common()
+        point = self._point(which)
+        c, masks = point["c"], point["masks"]
         deciding = np.zeros(self.core.W, dtype=bool)
         deciding[self.pending] = True
         g = f.global_obs(c, deciding)
-        masks = self.legal_masks()
+        if self.config.action_features:
+            sector_feats = f.sector_features_many(point["feats"], masks, which)
         out = {}
         for i in which:
             onehot = np.zeros(self.core.W, dtype=np.float32)
             onehot[i] = 1.0
             if self.config.mask_manager:
-                legal = masks[i]
-                sector_mask = np.zeros(self.S, dtype=np.int8)
-                sector_mask[np.unique(f.sector[: legal.size][legal])] = 1
+                sector_mask = (f.sector_counts(masks[i]) > 0).astype(np.int8)
             else:
                 sector_mask = np.ones(self.S, dtype=np.int8)
             out[self.managers[i]] = {"observations": g, "worker": onehot, "action_mask": sector_mask}
             if self.config.action_features:
-                out[self.managers[i]]["sector_features"] = f.sector_features(c, int(i), masks[i])
+                out[self.managers[i]]["sector_features"] = sector_feats[int(i)]
         return out
 
     def _worker_obs(self, sectors: np.ndarray | None, which: np.ndarray | None = None, count: bool = True):
         f = self.features
         which = self.pending if which is None else which
-        c = f.common()
-        masks = self.legal_masks()
+        point = self._point(which)
+        c, masks = point["c"], point["masks"]
         obs, infos = {}, {}
         for i in which:
             legal = masks[i]
@@ -376,7 +396,7 @@ class WarehouseHierarchy:
                 "distance": f.distances(int(i)),
             }
             if self.config.action_features:
-                obs[name]["action_features"] = f.action_features(c, int(i))
+                obs[name]["action_features"] = point["feats"][int(i)].copy()
             infos[name] = {"sector": -1 if sector is None else sector, "sector_fallback": fallback}
         return obs, infos
 
