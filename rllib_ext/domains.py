@@ -107,6 +107,10 @@ class Domain:
     vector_env: str | None = None
     """Hook of ``training.sampler: vector``: ``factory(env_config: dict, num_envs) -> view``, the
     domain's numpy vector view (protocol in :mod:`rllib_ext.vector_runner`)."""
+    vector_runner: str | None = None
+    """``"module:Class"`` of the EnvRunner of ``training.sampler: vector`` when the domain has no
+    ``vector_env`` view: a runner that steps the domain's own env (e.g.
+    :class:`rllib_ext.ma_vector_runner.MultiAgentVectorEnvRunner` for asynchronous multi-agent envs)."""
     plot_panels: tuple[tuple[str, str, str], ...] = (
         ("env_runners/episode_return_mean", "episode return", "episode_return"),
     )

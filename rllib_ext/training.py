@@ -146,7 +146,10 @@ class TrainingSection:
     """``rllib``: RLlib's stock EnvRunner steps the domain's RLlib env. ``vector``:
     :class:`rllib_ext.vector_runner.VectorEnvRunner` steps the domain's numpy vector view,
     ``num_envs_per_env_runner`` copies in lockstep with one forward pass per step
-    (domains with a ``vector_env`` hook; same learner, weight sync, restarts, metrics)."""
+    (domains with a ``vector_env`` hook; same learner, weight sync, restarts, metrics);
+    for a domain with a ``vector_runner`` instead (the warehouse), that runner:
+    :class:`rllib_ext.ma_vector_runner.MultiAgentVectorEnvRunner` steps the sub-envs of the
+    domain's own MultiAgentEnv with one forward pass per module per step."""
     checkpoint_every: int = 5
     """Checkpoint every N iterations (and always at the end). A driver or trial killed
     without warning (SIGKILL, a lost node) loses at most ``N - 1`` iterations per trial:
@@ -801,7 +804,7 @@ def check_capabilities(experiment: exp_mod.Experiment, domain: domains.Domain) -
         )
     if training.fault_injection_step is not None and not caps.fault_injection:
         raise ConfigError(f"training.fault_injection_step: not supported by env {env!r}")
-    if training.sampler == "vector" and not domain.vector_env:
+    if training.sampler == "vector" and not (domain.vector_env or domain.vector_runner):
         raise ConfigError(
             f"training.sampler: 'vector' is not supported by env {env!r} (it has no vector view yet); use 'rllib'"
         )
@@ -892,7 +895,9 @@ def apply_generic(config, experiment: exp_mod.Experiment):
     )
     config.debugging(seed=training.seed)
     if training.sampler == "vector":
-        config.env_runners(env_runner_cls=domains.resolve(VECTOR_ENV_RUNNER))
+        domain = domains.get_domain(experiment.env.name)
+        runner = VECTOR_ENV_RUNNER if domain.vector_env else domain.vector_runner
+        config.env_runners(env_runner_cls=domains.resolve(runner))
     apply_fault_tolerance(config, training)
     config.callbacks(on_train_result=functools.partial(add_checkpoint_score, metric=training.checkpoint_metric))
     return config

@@ -396,7 +396,7 @@ class WarehouseHierarchy:
                 "distance": f.distances(int(i)),
             }
             if self.config.action_features:
-                obs[name]["action_features"] = point["feats"][int(i)].copy()
+                obs[name]["action_features"] = point["feats"][int(i)]  # a row of this point's own array
             infos[name] = {"sector": -1 if sector is None else sector, "sector_fallback": fallback}
         return obs, infos
 

@@ -32,6 +32,7 @@ DOMAIN = Domain(
     export="rllib_ext.warehouse.export:export",
     infer="rllib_ext.warehouse.deploy:infer",
     plot_heuristics="rllib_ext.warehouse.plots:plot_heuristics",
+    vector_runner="rllib_ext.ma_vector_runner:MultiAgentVectorEnvRunner",
     plot_panels=(
         ("env_runners/picker_pick_rate", "picker pick rate (order-lines / h)", "picker_pick_rate"),
         ("env_runners/agv_pick_rate", "AGV pick rate (order-lines / h)", "agv_pick_rate"),

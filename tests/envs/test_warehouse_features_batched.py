@@ -11,7 +11,6 @@ equality, not closeness.
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 

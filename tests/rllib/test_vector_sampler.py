@@ -110,7 +110,7 @@ def test_vector_sampler_rejects_what_it_cannot_honour(override, key):
 def test_domains_without_a_vector_view_reject_the_vector_sampler():
     from envs.common.config import ConfigError
 
-    for path in ("tune_configs/warehouse/hsnac_tiny.yaml", "tune_configs/binpack/alphazero_tiny.yaml"):
+    for path in ("tune_configs/binpack/alphazero_tiny.yaml", "tune_configs/referential/digits.yaml"):
         with pytest.raises(ConfigError, match=r"training.sampler: 'vector' is not supported by env"):
             tr.build_algorithm_config(load_experiment(REPO / path, ["training.sampler=vector"]))
 

@@ -1,0 +1,164 @@
+"""``training.sampler: vector`` on the warehouse: the same episodes as RLlib's stock runner, and it trains.
+
+The stock ``MultiAgentEnvRunner`` and :class:`MultiAgentVectorEnvRunner` are
+built from one config and seed, the vector runner gets the stock runner's
+weights, and both sample greedily (deterministic actions), so both play the
+same episodes. Their chunks are compared agent by agent (observations,
+actions, rewards, flags, agent-step offsets, stored module outputs) across
+fragment cuts with pending macro-actions and an episode end, and the learner
+connector (GAE / SMDP advantages, loss mask) turns both into the same batch.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+from ray.rllib.core.columns import Columns
+
+import rllib_ext.training as tr
+from rllib_ext.experiment import load_experiment
+
+TINY = "tune_configs/warehouse/hsnac_tiny.yaml"
+FEATURES = ["model.action_features=true", "model.smdp_discount=true"]
+
+
+def _algo(sampler: str, extra: list[str], num_envs: int = 1):
+    experiment = load_experiment(
+        TINY,
+        [
+            f"training.sampler={sampler}",
+            f"training.num_envs_per_env_runner={num_envs}",
+            "training.seed=5",
+            "env.config.time_limit_s=300.0",  # greedy untrained workers rarely finish: end episodes by the limit
+            *extra,
+        ],
+    )
+    return tr.build_algorithm_config(experiment).build_algo()
+
+
+@pytest.fixture(scope="module", params=[[], FEATURES], ids=["plain", "features+smdp"])
+def pair(request):
+    stock, vector = _algo("rllib", request.param), _algo("vector", request.param)
+    try:
+        weights = stock.env_runner_group.local_env_runner.module.get_state()
+        vector.env_runner_group.local_env_runner.module.set_state(weights)
+        yield stock, vector
+    finally:
+        stock.stop()
+        vector.stop()
+
+
+def _leaves(x):
+    if isinstance(x, dict):
+        return {k: np.asarray(v) for k, v in x.items()}
+    return {"": np.asarray(x)}
+
+
+def _assert_same_chunk(a, b):
+    assert (len(a), a.env_t_started, a.is_terminated, a.is_truncated) == (
+        len(b),
+        b.env_t_started,
+        b.is_terminated,
+        b.is_truncated,
+    )
+    assert set(a.agent_episodes) == set(b.agent_episodes)
+    for agent, sa in a.agent_episodes.items():
+        sb = b.agent_episodes[agent]
+        assert (len(sa), sa.t_started, sa.is_terminated, sa.is_truncated, sa.module_id) == (
+            len(sb),
+            sb.t_started,
+            sb.is_terminated,
+            sb.is_truncated,
+            sb.module_id,
+        ), agent
+        for key, va in _leaves(sa.get_observations()).items():
+            np.testing.assert_array_equal(va, _leaves(sb.get_observations())[key], err_msg=f"{agent} obs {key}")
+        np.testing.assert_array_equal(sa.get_actions(), sb.get_actions(), err_msg=agent)
+        np.testing.assert_allclose(sa.get_rewards(), sb.get_rewards(), rtol=0, atol=1e-9, err_msg=agent)
+        for col in (Columns.ACTION_DIST_INPUTS, Columns.ACTION_LOGP):
+            np.testing.assert_allclose(
+                sa.get_extra_model_outputs(col), sb.get_extra_model_outputs(col), rtol=1e-5, atol=1e-5
+            )
+
+
+def test_greedy_chunks_match_the_stock_runner_across_cuts_and_episode_ends(pair):
+    stock, vector = pair
+    rs, rv = stock.env_runner_group.local_env_runner, vector.env_runner_group.local_env_runner
+    assert type(rv).__name__ == "MultiAgentVectorEnvRunner"
+    finished = 0
+    pending_at_cut = 0
+    for _ in range(12):  # 12 fragments of 37 env steps: several cuts and episode ends
+        a = rs.sample(num_timesteps=37, explore=False)
+        b = rv.sample(num_timesteps=37, explore=False)
+        assert len(a) == len(b)
+        for ea, eb in zip(a, b):
+            _assert_same_chunk(ea, eb)
+            finished += int(ea.is_done)
+            if not ea.is_done:
+                pending_at_cut += len(ea._hanging_actions_end)
+                assert set(ea._hanging_actions_end) == set(eb._hanging_actions_end)
+        if finished:
+            infos_a = [e.get_infos(-1) for e in a if e.is_done]
+            infos_b = [e.get_infos(-1) for e in b if e.is_done]
+            assert [i.get("agv_0") for i in infos_a] == [i.get("agv_0") for i in infos_b]
+    assert finished >= 2 and pending_at_cut >= 1
+
+
+def test_the_learner_connector_builds_the_same_batch(pair):
+    stock, vector = pair
+    rs, rv = stock.env_runner_group.local_env_runner, vector.env_runner_group.local_env_runner
+    a = rs.sample(num_timesteps=120, explore=False, force_reset=True)
+    b = rv.sample(num_timesteps=120, explore=False, force_reset=True)
+    learner = stock.learner_group._learner
+    batches = []
+    for episodes in (a, b):
+        batch = learner._learner_connector(
+            rl_module=learner.module,
+            batch={},
+            episodes=copy.deepcopy(episodes),
+            shared_data={},
+            metrics=None,
+        )
+        batches.append(batch)
+    ba, bb = batches
+    assert set(ba) == set(bb)
+    for module_id in ba:
+        for col in (Columns.ACTIONS, Columns.REWARDS, Columns.ADVANTAGES, Columns.VALUE_TARGETS, Columns.LOSS_MASK):
+            x, y = ba[module_id][col], bb[module_id][col]
+            x = x.numpy() if isinstance(x, torch.Tensor) else np.asarray(x)
+            y = y.numpy() if isinstance(y, torch.Tensor) else np.asarray(y)
+            np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-5, err_msg=f"{module_id} {col}")
+
+
+def test_vector_sampler_trains_with_several_copies_and_reports_the_warehouse_metrics():
+    algo = _algo("vector", ["algorithm.train_batch_size=300"], num_envs=3)
+    try:
+        runner = algo.env_runner_group.local_env_runner
+        assert len(runner._copies) == 3
+        results = [algo.train() for _ in range(4)]
+    finally:
+        algo.stop()
+    last = results[-1]
+    runners = last["env_runners"]
+    assert runners["num_env_steps_sampled"] >= 300
+    assert "picker_pick_rate" in runners and np.isfinite(runners["picker_pick_rate"])
+    assert np.isfinite(runners["episode_return_mean"])
+    losses = {mid: v for mid, v in last["learners"].items() if mid != "__all_modules__"}
+    assert set(losses) == {"manager", "agv", "picker"}
+    for mid, stats in losses.items():
+        assert np.isfinite(stats["total_loss"]), mid
+
+
+def test_vector_sampler_refuses_random_actions_and_both_targets():
+    algo = _algo("vector", [])
+    try:
+        runner = algo.env_runner_group.local_env_runner
+        with pytest.raises(ValueError, match="random actions"):
+            runner.sample(num_timesteps=10, random_actions=True)
+        with pytest.raises(ValueError, match="not both"):
+            runner.sample(num_timesteps=10, num_episodes=1)
+    finally:
+        algo.stop()
