@@ -8,6 +8,9 @@ Raw data (docs/results/vector_sampling/):
   scaling_run*.json      benchmarks/vector_scaling.py --json
   agreement.json         final iteration of every trial of tune_configs/maintenance/sampler_agreement.yaml
                          (written by --collect EXPERIMENT_DIR)
+  warehouse_run*.json    benchmarks/warehouse_sampling.py --out (one run each)
+  warehouse_agreement.json  every trial of tune_configs/warehouse/sampler_agreement.yaml: its pick-rate curve
+                         and a sampled evaluation of its last checkpoint (--collect-warehouse EXPERIMENT_DIR)
 """
 
 from __future__ import annotations
@@ -86,6 +89,44 @@ def collect(exp_dir: Path) -> None:
             }
         )
     (DATA / "agreement.json").write_text(json.dumps({"experiment": exp_dir.name, "trials": trials}, indent=1))
+
+
+WAREHOUSE_EVAL_EPISODES = 10
+
+
+def collect_warehouse(exp_dir: Path) -> None:
+    """warehouse_agreement.json: per trial of the warehouse sampler-agreement sweep, its curve and an evaluation.
+
+    The evaluation is ``coopmarl evaluate CKPT --episodes 10 --explore --seed 1000`` (sampled actions: the
+    greedy policy of a 30-iteration run deadlocks, see tests/rllib/test_warehouse_learning.py), the same
+    episodes for every trial, with FM, PDM and random on them.
+    """
+    import subprocess
+
+    trials = []
+    for params in sorted(exp_dir.glob("*/params.json")):
+        grid = json.loads(params.read_text()).get("grid", {})
+        rows = [json.loads(line) for line in (params.parent / "result.json").read_text().splitlines() if line.strip()]
+        checkpoint = sorted(params.parent.glob("checkpoint_*"))[-1]
+        out = subprocess.run(
+            [sys.executable, "-m", "rllib_ext", "evaluate", str(checkpoint), "--episodes",
+             str(WAREHOUSE_EVAL_EPISODES), "--seed", "1000", "--explore", "--json", "--quiet"],
+            capture_output=True, text=True, cwd=ROOT, check=True,
+        )  # fmt: skip
+        result = json.loads(out.stdout)
+        trials.append(
+            {
+                "sampler": grid["training.sampler"],
+                "seed": grid["training.seed"],
+                "iterations": rows[-1]["training_iteration"],
+                "time_total_s": rows[-1]["time_total_s"],
+                "picker_pick_rate_curve": [r["env_runners"].get("picker_pick_rate") for r in rows],
+                "env_steps_sampled": rows[-1]["env_runners"].get("num_env_steps_sampled_lifetime"),
+                "checkpoint": checkpoint.name,
+                "evaluation": result,
+            }
+        )
+    (DATA / "warehouse_agreement.json").write_text(json.dumps({"experiment": exp_dir.name, "trials": trials}, indent=1))
 
 
 def _mean_std(values: list[float]) -> tuple[float, float]:
@@ -174,16 +215,76 @@ def tables() -> str:
                 f"{av[0]:.4f} ± {av[1]:.4f} | {wc[0]:.0f} |"
             )
         out.append("")
+    out += _warehouse_tables()
     return "\n".join(out).rstrip() + "\n"
+
+
+def _warehouse_tables() -> list[str]:
+    out: list[str] = []
+    for path in sorted(DATA.glob("warehouse_run*.json")):
+        d = json.loads(path.read_text())
+        rows = d["rows"]
+        out += [
+            f"**{path.name}** (`{d['command']}`; load average {d['load_at_start']:.2f} at the start, "
+            f"{d['load_at_end']:.2f} at the end)",
+            "",
+            "| row | warehouse steps / s | env steps / s | s per training iteration |",
+            "|---|---|---|---|",
+        ]
+        for key, row in rows.items():
+            env = row.get("env_steps_per_s")
+            per_it = row.get("seconds_per_iteration")
+            out.append(
+                f"| {key} | {row['warehouse_steps_per_s']:.1f} | {'' if env is None else f'{env:.1f}'} | "
+                f"{'' if per_it is None else f'{per_it:.1f}'} |"
+            )
+        out += ["", "| ratio | value |", "|---|---|"] + [f"| {k} | {v:.2f}x |" for k, v in d["ratios"].items()] + [""]
+    path = DATA / "warehouse_agreement.json"
+    if path.is_file():
+        trials = sorted(json.loads(path.read_text())["trials"], key=lambda t: (t["sampler"], t["seed"]))
+        out += [
+            "**warehouse_agreement.json** (`coopmarl tune tune_configs/warehouse/sampler_agreement.yaml`; "
+            f"evaluation: `coopmarl evaluate CKPT --episodes {WAREHOUSE_EVAL_EPISODES} --seed 1000 --explore`)",
+            "",
+            "| sampler | seed | iterations | picker pick rate, last iteration (training) | "
+            "picker pick rate, evaluation | completed | wall-clock (s) |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for t in trials:
+            m = t["evaluation"]["metrics"]
+            out.append(
+                f"| {t['sampler']} | {t['seed']} | {t['iterations']} | {t['picker_pick_rate_curve'][-1]:.1f} | "
+                f"{m['picker_pick_rate']['mean']:.1f} | {m['completed']['mean']:.2f} | {t['time_total_s']:.0f} |"
+            )
+        base = trials[0]["evaluation"]["baselines"]
+        for name in ("fm", "pdm", "random"):
+            if name in base:
+                out.append(f"| {name} (same episodes) | | | | {base[name]['picker_pick_rate']['mean']:.1f} | | |")
+        out += [
+            "",
+            "| sampler | evaluation pick rate, mean ± std over seeds | last training iteration | wall-clock per trial (s) |",
+            "|---|---|---|---|",
+        ]
+        for sampler in ("rllib", "vector"):
+            group = [t for t in trials if t["sampler"] == sampler]
+            ev = _mean_std([t["evaluation"]["metrics"]["picker_pick_rate"]["mean"] for t in group])
+            tr_ = _mean_std([t["picker_pick_rate_curve"][-1] for t in group])
+            wc = _mean_std([t["time_total_s"] for t in group])
+            out.append(f"| {sampler} | {ev[0]:.1f} ± {ev[1]:.1f} | {tr_[0]:.1f} ± {tr_[1]:.1f} | {wc[0]:.0f} |")
+        out.append("")
+    return out
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true")
     parser.add_argument("--collect", metavar="EXPERIMENT_DIR")
+    parser.add_argument("--collect-warehouse", metavar="EXPERIMENT_DIR")
     args = parser.parse_args()
     if args.collect:
         collect(Path(args.collect))
+    if args.collect_warehouse:
+        collect_warehouse(Path(args.collect_warehouse))
     return rewrite_between(DOC, BEGIN, END, tables(), args.check, f"run scripts/{Path(__file__).name}")
 
 

@@ -69,18 +69,40 @@ class WorkerActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
             critic_hidden = list(cfg.critic_hidden)
             self.critic = nn.Sequential(mlp([obs_dim] + critic_hidden), nn.Linear(critic_hidden[-1], 1))
 
-    def logits(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
-        """Masked logits ``[B, A]``."""
+    def logits(self, obs: dict[str, torch.Tensor], legal_only: bool = False) -> torch.Tensor:
+        """Masked logits ``[B, A]``.
+
+        ``legal_only``: run the action scorer on the legal targets only (a few
+        dozen of the ~1,300 at the thesis preset) and leave the others' score at
+        0. A masked logit is ``finfo.min`` plus its unmasked value, which rounds
+        to ``finfo.min`` either way, and its probability is exactly 0, so the
+        logits, log-probabilities, entropies and gradients are those of the
+        dense pass (to float rounding; tested). The training and exploration
+        passes use it; ``_forward`` (inference, the exported artefact) stays dense.
+        """
         x = self.pi(self.actor_encoder(obs["observations"]))
         if self.use_distance_bias:
             d = obs["distance"]
             x = x + self.distance_weight * d + self.wait_weight * (d == 0).to(x.dtype)
         if self.use_action_features:
-            x = x + self.action_scorer(obs["action_features"]).squeeze(-1)
+            features = obs["action_features"]
+            if legal_only:
+                legal = obs["action_mask"] > 0
+                scores = x.new_zeros(x.shape)
+                scores[legal] = self.action_scorer(features[legal]).squeeze(-1)
+                x = x + scores
+            else:
+                x = x + self.action_scorer(features).squeeze(-1)
         return mask_logits(x, obs["action_mask"])
 
     def _forward(self, batch: dict[str, Any], **kwargs) -> dict[str, Any]:
         return {Columns.ACTION_DIST_INPUTS: self.logits(batch[Columns.OBS])}
+
+    def _forward_exploration(self, batch: dict[str, Any], **kwargs) -> dict[str, Any]:
+        return {Columns.ACTION_DIST_INPUTS: self.logits(batch[Columns.OBS], legal_only=True)}
+
+    def _forward_train(self, batch: dict[str, Any], **kwargs) -> dict[str, Any]:
+        return {Columns.ACTION_DIST_INPUTS: self.logits(batch[Columns.OBS], legal_only=True)}
 
     def compute_values(self, batch: dict[str, Any], embeddings: Any = None) -> torch.Tensor:
         return self.critic(batch[Columns.OBS]["observations"]).squeeze(-1)

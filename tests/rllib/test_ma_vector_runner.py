@@ -162,3 +162,26 @@ def test_vector_sampler_refuses_random_actions_and_both_targets():
             runner.sample(num_timesteps=10, num_episodes=1)
     finally:
         algo.stop()
+
+
+def test_vector_sampler_runs_in_a_remote_env_runner_with_the_learners_weights():
+    """The rollout worker / central learner layout: one remote MultiAgentVectorEnvRunner actor samples,
+    the learner in the driver trains, and the weights it syncs back are the ones the actor samples with."""
+    algo = _algo("vector", ["training.num_env_runners=1", "algorithm.train_batch_size=200"], num_envs=2)
+    try:
+        assert algo.env_runner_group.num_remote_env_runners() == 1
+        kinds = algo.env_runner_group.foreach_env_runner(lambda r: type(r).__name__, local_env_runner=False)
+        first, second = algo.train(), algo.train()
+        remote = algo.env_runner_group.foreach_env_runner(
+            lambda r: {k: v.detach().numpy().copy() for k, v in r.module["picker"].state_dict().items()},
+            local_env_runner=False,
+        )[0]
+        learned = {k: v.detach().numpy() for k, v in algo.learner_group._learner.module["picker"].state_dict().items()}
+    finally:
+        algo.stop()
+    assert kinds == ["MultiAgentVectorEnvRunner"]
+    assert second["env_runners"]["num_env_steps_sampled_lifetime"] >= 400
+    assert second["env_runners"]["weights_seq_no"] > first["env_runners"]["weights_seq_no"]
+    assert remote and set(remote) <= set(learned)
+    for key, value in remote.items():
+        np.testing.assert_array_equal(value, learned[key], err_msg=key)

@@ -381,3 +381,44 @@ def test_reward_offset_adds_per_warehouse_step_to_workers_and_the_summed_manager
         if t1["__all__"]:
             break
     assert checked > 0
+
+
+def test_legal_only_scorer_of_the_training_pass_equals_the_dense_pass_and_its_gradients():
+    """forward_train / forward_exploration score the legal targets only; logits, probabilities, entropy and the
+    gradients of a policy loss are those of the dense pass used for inference and export."""
+    env = make_env("snac", action_features=True, distance_bias=True)
+    modules = build_modules(env)
+    rng = np.random.default_rng(0)
+    obs, _ = env.reset(seed=3)
+    rows: dict[str, list] = {"agv": [], "picker": []}
+    for _ in range(30):
+        for agent, o in obs.items():
+            rows[module_of(agent)].append(o)
+        obs, _, term, trunc, _ = env.step(
+            {a: int(rng.choice(np.flatnonzero(o["action_mask"]))) for a, o in obs.items()}
+        )
+        if term["__all__"] or trunc["__all__"]:
+            obs, _ = env.reset()
+    for mid in ("agv", "picker"):
+        module = modules[mid]
+        batch = to_batch(rows[mid])
+        mask = batch["action_mask"] > 0
+        assert mask.sum() < 0.5 * mask.numel()  # the sparse pass has work to skip
+        actions = torch.from_numpy(np.array([rng.choice(np.flatnonzero(m)) for m in mask.numpy()]))
+        grads, outs = [], []
+        for forward in (module._forward, module._forward_train):  # forward_inference runs without autograd
+            module.zero_grad()
+            logits = forward({Columns.OBS: batch})[Columns.ACTION_DIST_INPUTS]
+            dist = torch.distributions.Categorical(logits=logits)
+            (-dist.log_prob(actions).mean() - 0.01 * dist.entropy().mean()).backward()
+            outs.append(logits.detach())
+            grads.append({n: p.grad.clone() for n, p in module.named_parameters() if p.grad is not None})
+        dense, sparse = outs
+        torch.testing.assert_close(sparse[mask], dense[mask], rtol=1e-5, atol=1e-5)
+        assert torch.equal(sparse[~mask], dense[~mask])  # finfo.min either way
+        torch.testing.assert_close(torch.softmax(sparse, -1), torch.softmax(dense, -1), rtol=1e-5, atol=1e-6)
+        assert set(grads[0]) == set(grads[1]) and any(n.startswith("action_scorer") for n in grads[0])
+        for name in grads[0]:
+            torch.testing.assert_close(grads[1][name], grads[0][name], rtol=1e-4, atol=1e-6, msg=name)
+        explored = module.forward_exploration({Columns.OBS: batch})[Columns.ACTION_DIST_INPUTS]
+        torch.testing.assert_close(explored, sparse)

@@ -1,0 +1,147 @@
+"""Warehouse sampling and training throughput: RLlib's stock runner against ``training.sampler: vector`` (issue 16).
+
+One process, one config (default: the thesis preset's HSNAC config), rows
+measured one after the other:
+
+* ``core_fm``: the raw simulator, ``WarehouseCore.step`` with FM deciding;
+* ``view_random``: the HSNAC/SNAC decision view (``WarehouseHierarchy``:
+  features, masks, decision points) with random legal actions, no RLlib;
+* ``sample/<sampler>_k<K>``: ``EnvRunner.sample`` alone (random-init modules,
+  exploration on) with ``K`` env copies in the local runner;
+* ``train/<sampler>_k<K>``: whole ``Algorithm.train()`` iterations (sampling
+  and the config's learner update).
+
+Every row is in warehouse steps per second (the sub-envs'
+``total_warehouse_steps``), the sampling rows also in RLlib env steps per
+second; ratios are against ``rllib_k1`` (today's default path) and, for the
+view, against the raw simulator, all measured in this run. The JSON goes to
+stdout and, with ``--out``, to a file (raw data of docs/results/vector_sampling.md).
+
+    .venv/bin/python benchmarks/warehouse_sampling.py --seconds 20 --iterations 3 \
+        --out docs/results/vector_sampling/warehouse_run0.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROWS = (("rllib", 1), ("rllib", 4), ("vector", 4), ("vector", 8))
+
+
+def _subenvs(algo):
+    runner = algo.env_runner_group.local_env_runner
+    return [env.unwrapped for env in runner.env.unwrapped.envs]
+
+
+def _warehouse_steps(algo) -> int:
+    return sum(env.total_warehouse_steps for env in _subenvs(algo))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--config", default="tune_configs/warehouse/hsnac_thesis.yaml")
+    parser.add_argument("--seconds", type=float, default=20.0, help="wall-clock per sampling row")
+    parser.add_argument(
+        "--iterations", type=int, default=3, help="train() iterations per training row (after one warm-up)"
+    )
+    parser.add_argument("--rows", nargs="*", default=[f"{s}_k{k}" for s, k in ROWS], help="e.g. rllib_k1 vector_k8")
+    parser.add_argument("--out", default=None)
+    args = parser.parse_args()
+
+    import rllib_ext.training as tr
+    from envs.warehouse import WarehouseCore, make_policy
+    from rllib_ext.experiment import load_experiment
+    from rllib_ext.warehouse.env import WarehouseMultiAgentEnv
+
+    experiment = load_experiment(args.config)
+    results: dict = {
+        "config": args.config,
+        "command": "benchmarks/warehouse_sampling.py "
+        + f"--config {args.config} --seconds {args.seconds:g} --iterations {args.iterations}",
+        "cpus": os.cpu_count(),
+        "machine": platform.machine(),
+        "load_at_start": os.getloadavg()[0],
+        "rows": {},
+    }
+    rows = results["rows"]
+
+    core, fm = WarehouseCore(experiment.env.config), make_policy("fm")
+    steps, seed, t0 = 0, 0, time.perf_counter()
+    while time.perf_counter() - t0 < args.seconds:
+        core.reset(seed)
+        fm.reset(core)
+        while not core.done and time.perf_counter() - t0 < args.seconds:
+            core.step(fm(core))
+            steps += 1
+        seed += 1
+    rows["core_fm"] = {"warehouse_steps_per_s": steps / (time.perf_counter() - t0)}
+
+    env = WarehouseMultiAgentEnv(warehouse=experiment.env.config, model=experiment.sections["model"])
+    rng = np.random.default_rng(0)
+    obs, _ = env.reset(seed=0)
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < args.seconds:
+        obs, _, term, trunc, _ = env.step(
+            {a: int(rng.choice(np.flatnonzero(o["action_mask"]))) for a, o in obs.items()}
+        )
+        if term["__all__"] or trunc["__all__"]:
+            obs, _ = env.reset()
+    rows["view_random"] = {"warehouse_steps_per_s": env.total_warehouse_steps / (time.perf_counter() - t0)}
+    print(json.dumps({k: rows[k] for k in ("core_fm", "view_random")}), flush=True)
+
+    for name in args.rows:
+        sampler, k = name.rsplit("_k", 1)
+        exp = load_experiment(
+            args.config, [f"training.sampler={sampler}", f"training.num_envs_per_env_runner={int(k)}"]
+        )
+        algo = tr.build_algorithm_config(exp).build_algo()
+        try:
+            runner = algo.env_runner_group.local_env_runner
+            runner.sample(num_timesteps=200)  # warm-up
+            w0, n, t0 = _warehouse_steps(algo), 0, time.perf_counter()
+            while time.perf_counter() - t0 < args.seconds:
+                n += sum(e.env_steps() for e in runner.sample(num_timesteps=500))
+            dt = time.perf_counter() - t0
+            rows[f"sample/{name}"] = {
+                "warehouse_steps_per_s": (_warehouse_steps(algo) - w0) / dt,
+                "env_steps_per_s": n / dt,
+            }
+            algo.train()  # warm-up iteration
+            w0, t0 = _warehouse_steps(algo), time.perf_counter()
+            for _ in range(args.iterations):
+                algo.train()
+            dt = time.perf_counter() - t0
+            rows[f"train/{name}"] = {
+                "warehouse_steps_per_s": (_warehouse_steps(algo) - w0) / dt,
+                "seconds_per_iteration": dt / args.iterations,
+            }
+        finally:
+            algo.stop()
+        print(json.dumps({key: rows[key] for key in (f"sample/{name}", f"train/{name}")}), flush=True)
+
+    ratios = {
+        "view_random/core_fm": rows["view_random"]["warehouse_steps_per_s"] / rows["core_fm"]["warehouse_steps_per_s"]
+    }
+    for kind in ("sample", "train"):
+        ref = rows.get(f"{kind}/rllib_k1")
+        for key, row in rows.items():
+            if ref and key.startswith(kind + "/") and key != f"{kind}/rllib_k1":
+                ratios[f"{key}/rllib_k1"] = row["warehouse_steps_per_s"] / ref["warehouse_steps_per_s"]
+    results["ratios"] = ratios
+    results["load_at_end"] = os.getloadavg()[0]
+    text = json.dumps(results, indent=1)
+    print(text)
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(text + "\n")
+
+
+if __name__ == "__main__":
+    main()
