@@ -64,7 +64,7 @@ def main() -> None:
     results: dict = {
         "config": args.config,
         "command": "benchmarks/warehouse_sampling.py "
-        + f"--config {args.config} --seconds {args.seconds:g} --iterations {args.iterations}",
+        + f"--config {args.config} --seconds {args.seconds:g} --iterations {args.iterations} --rows {' '.join(args.rows)}",
         "cpus": os.cpu_count(),
         "machine": platform.machine(),
         "load_at_start": os.getloadavg()[0],

@@ -38,8 +38,13 @@ class ResidualBlock(nn.Module):
 
 
 def mask_logits(logits: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-    """``logits + log(mask)`` with ``log 0`` clamped to :data:`MASK_LOGIT` (zero probability, no NaN)."""
-    return logits + torch.clamp(torch.log(mask.to(logits.dtype)), min=MASK_LOGIT)
+    """``logits + log(mask)`` with ``log 0`` clamped to :data:`MASK_LOGIT` (zero probability, no NaN).
+
+    For a 0/1 mask that is ``logits`` where the mask is 1 and ``logits + MASK_LOGIT`` where it is 0,
+    computed so (no ``log`` over the whole ``[B, A]`` mask: it was a measurable part of the
+    warehouse learner's time); the gradient with respect to ``logits`` is 1 everywhere either way.
+    """
+    return torch.where(mask > 0, logits, logits + MASK_LOGIT)
 
 
 def graph_propagate(x: torch.Tensor, edge_index: torch.Tensor) -> torch.Tensor:
