@@ -39,7 +39,11 @@ with each copy's episode, as built at that point; a callback that overrides
 ``on_episode_step`` is refused (there is no per-step episode object here).
 Stateful (recurrent) modules are refused. Metrics: RLlib's own (episode
 returns and lengths per agent and module, steps sampled, lifetime counters),
-from the same bookkeeping as the stock runner.
+from the same bookkeeping as the stock runner. Not done here: the stock
+runner's pull of weights from an ``EnvRunnerStateServer`` (not configured by
+coopmarl; weights are pushed by the Algorithm) and its reset-and-continue
+after a failing sub-env step (an exception in ``env.step`` fails the runner;
+with ``training.fault_tolerance`` a remote runner is restarted by RLlib).
 """
 
 from __future__ import annotations

@@ -47,7 +47,10 @@ FIELDS = {
         None,
         lambda c: c.callbacks_on_train_result.keywords["metric"] == "num_env_steps_sampled_lifetime",
     ),
-    "training.sampler=vector": ("vector_env", lambda c: getattr(c.env_runner_cls, "__name__", "") == "VectorEnvRunner"),
+    "training.sampler=vector": (
+        "vector_env",
+        lambda c: getattr(c.env_runner_cls, "__name__", "") in ("VectorEnvRunner", "MultiAgentVectorEnvRunner"),
+    ),
     "algorithm.reward_scale=0.5": ("reward_scale", lambda c: c.env_config.get("reward_scale") == 0.5),
 }
 #: Fields that only Tune reads: checked on the RunConfig (same code for every domain).
@@ -67,7 +70,8 @@ def _supported(env: str, capability: str | None) -> bool:
         return True
     caps = domains.get_domain(env).capabilities
     if capability == "vector_env":
-        return bool(domains.get_domain(env).vector_env)
+        domain = domains.get_domain(env)
+        return bool(domain.vector_env or domain.vector_runner)
     if capability == "agent_views":
         return "joint" in caps.agent_views
     return bool(getattr(caps, capability))

@@ -166,7 +166,8 @@ def test_vector_sampler_refuses_random_actions_and_both_targets():
 
 def test_vector_sampler_runs_in_a_remote_env_runner_with_the_learners_weights():
     """The rollout worker / central learner layout: one remote MultiAgentVectorEnvRunner actor samples,
-    the learner in the driver trains, and the weights it syncs back are the ones the actor samples with."""
+    the learner in the driver trains, and the actor weights it syncs back are the ones the actor samples with
+    (the remote module is built with its critic, which the sync leaves alone and sampling never reads)."""
     algo = _algo("vector", ["training.num_env_runners=1", "algorithm.train_batch_size=200"], num_envs=2)
     try:
         assert algo.env_runner_group.num_remote_env_runners() == 1
@@ -182,6 +183,7 @@ def test_vector_sampler_runs_in_a_remote_env_runner_with_the_learners_weights():
     assert kinds == ["MultiAgentVectorEnvRunner"]
     assert second["env_runners"]["num_env_steps_sampled_lifetime"] >= 400
     assert second["env_runners"]["weights_seq_no"] > first["env_runners"]["weights_seq_no"]
-    assert remote and set(remote) <= set(learned)
-    for key, value in remote.items():
-        np.testing.assert_array_equal(value, learned[key], err_msg=key)
+    synced = {k for k in remote if not k.startswith("critic")}  # the weight sync carries the actor only
+    assert synced and synced <= set(learned)
+    for key in synced:
+        np.testing.assert_array_equal(remote[key], learned[key], err_msg=key)
