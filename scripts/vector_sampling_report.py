@@ -226,7 +226,7 @@ def _warehouse_tables() -> list[str]:
         rows = d["rows"]
         out += [
             f"**{path.name}** (`{d['command']}`; load average {d['load_at_start']:.2f} at the start, "
-            f"{d['load_at_end']:.2f} at the end)",
+            f"{d['load_at_end']:.2f} at the end)" + (f"; code: {d['code']}" if d.get("code") else ""),
             "",
             "| row | warehouse steps / s | env steps / s | s per training iteration |",
             "|---|---|---|---|",
