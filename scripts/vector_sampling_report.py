@@ -9,6 +9,7 @@ Raw data (docs/results/vector_sampling/):
   agreement.json         final iteration of every trial of tune_configs/maintenance/sampler_agreement.yaml
                          (written by --collect EXPERIMENT_DIR)
   warehouse_run*.json    benchmarks/warehouse_sampling.py --out (one run each)
+  remote_*_run*.json     benchmarks/remote_runners.py --out (1 against 2 remote runners on a local two-node cluster)
   warehouse_agreement.json  every trial of tune_configs/warehouse/sampler_agreement.yaml: its pick-rate curve
                          and a sampled evaluation of its last checkpoint (--collect-warehouse EXPERIMENT_DIR)
 """
@@ -239,6 +240,24 @@ def _warehouse_tables() -> list[str]:
                 f"{'' if per_it is None else f'{per_it:.1f}'} |"
             )
         out += ["", "| ratio | value |", "|---|---|"] + [f"| {k} | {v:.2f}x |" for k, v in d["ratios"].items()] + [""]
+    for path in sorted(DATA.glob("remote_*_run*.json")):
+        d = json.loads(path.read_text())
+        out += [
+            f"**{path.name}** (`{d['command']}`; load average {d['load_at_start']:.2f} at the start, "
+            f"{d['load_at_end']:.2f} at the end)",
+            "",
+            "| remote runners | env steps / s | s per iteration | sampling (s) | learner update (s) | weight sync (s) |",
+            "|---|---|---|---|---|---|",
+        ]
+        for r in d["rows"]:
+            t = r["timers_s"]
+            out.append(
+                f"| {r['runners']} | {r['env_steps_per_s']:.1f} | {r['seconds_per_iteration']:.3f} | "
+                f"{t['env_runner_sampling_timer']:.3f} | {t['learner_update_timer']:.3f} | {t['synch_weights']:.3f} |"
+            )
+        if "ratio_2_over_1" in d:
+            out += ["", f"2 runners / 1 runner: {d['ratio_2_over_1']:.2f}x env steps per second"]
+        out.append("")
     path = DATA / "warehouse_agreement.json"
     if path.is_file():
         trials = sorted(json.loads(path.read_text())["trials"], key=lambda t: (t["sampler"], t["seed"]))
