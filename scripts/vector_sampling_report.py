@@ -9,6 +9,7 @@ Raw data (docs/results/vector_sampling/):
   agreement.json         final iteration of every trial of tune_configs/maintenance/sampler_agreement.yaml
                          (written by --collect EXPERIMENT_DIR)
   warehouse_run*.json    benchmarks/warehouse_sampling.py --out (one run each)
+  minibatches_run*.json  benchmarks/minibatch_iterator.py --out (RLlib's minibatch iterator against ours)
   remote_*_run*.json     benchmarks/remote_runners.py --out (1 against 2 remote runners on a local two-node cluster)
   warehouse_agreement.json  every trial of tune_configs/warehouse/sampler_agreement.yaml: its pick-rate curve
                          and a sampled evaluation of its last checkpoint (--collect-warehouse EXPERIMENT_DIR)
@@ -240,6 +241,23 @@ def _warehouse_tables() -> list[str]:
                 f"{'' if per_it is None else f'{per_it:.1f}'} |"
             )
         out += ["", "| ratio | value |", "|---|---|"] + [f"| {k} | {v:.2f}x |" for k, v in d["ratios"].items()] + [""]
+    for path in sorted(DATA.glob("minibatches_run*.json")):
+        d = json.loads(path.read_text())
+        out += [
+            f"**{path.name}** (`{d['command']}`; load average {d['load_at_start']:.2f} at the start, "
+            f"{d['load_at_end']:.2f} at the end)",
+            "",
+            "| config | rows per module | minibatch, epochs | minibatches | RLlib s per pass | ours s per pass | RLlib / ours |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for r in d["rows"]:
+            rows = ", ".join(f"{k} {v}" for k, v in r["module_rows"].items())
+            cfg = r["config"] + "".join(f" {o}" for o in r["overrides"])
+            out.append(
+                f"| `{cfg}` | {rows} | {r['minibatch_size']}, {r['num_epochs']} | {r['minibatches_per_pass']} | "
+                f"{r['rllib_s_per_pass']:.3f} | {r['indexed_s_per_pass']:.3f} | {r['ratio_rllib_over_indexed']:.2f}x |"
+            )
+        out.append("")
     for path in sorted(DATA.glob("remote_*_run*.json")):
         d = json.loads(path.read_text())
         out += [
