@@ -338,12 +338,14 @@ class WarehouseHierarchy:
 
         The core does not move between a manager step and the worker step that
         follows it, so both phases of one decision point read one cache
-        (cleared whenever the core steps or resets).
+        (cleared whenever the view steps or resets the core, and keyed by the
+        core's episode and time, so a core stepped from outside is never read stale).
         """
         point = self._cache
-        if point is None:
+        key = (self.core.episode, self.core.t)
+        if point is None or point["key"] != key:
             f = self.features
-            point = self._cache = {"c": f.common(), "masks": self.legal_masks(), "feats": {}}
+            point = self._cache = {"key": key, "c": f.common(), "masks": self.legal_masks(), "feats": {}}
         if self.config.action_features:
             missing = [i for i in np.asarray(which).tolist() if i not in point["feats"]]
             if missing:
