@@ -12,10 +12,8 @@ per pass and the ratio RLlib / ours per config as JSON (``--out`` writes it).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import time
-from pathlib import Path
 
 CONFIGS = (
     ("tune_configs/maintenance/quickstart.yaml", []),
@@ -70,6 +68,8 @@ def measure(config: str, overrides: list[str], repeats: int) -> dict:
 
 
 def main() -> None:
+    from results_page import emit  # benchmarks/ is on sys.path when run as a script
+
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--out", default=None)
@@ -78,13 +78,8 @@ def main() -> None:
         "command": f"benchmarks/minibatch_iterator.py --repeats {args.repeats}",
         "load_at_start": os.getloadavg()[0],
         "rows": [measure(c, o, args.repeats) for c, o in CONFIGS],
-        "load_at_end": None,
     }
-    results["load_at_end"] = os.getloadavg()[0]
-    text = json.dumps(results, indent=1)
-    print(text)
-    if args.out:
-        Path(args.out).write_text(text + "\n")
+    emit(results, args.out)
 
 
 if __name__ == "__main__":

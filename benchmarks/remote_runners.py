@@ -64,6 +64,8 @@ def run(config: str, address: str, runners: int, iterations: int, overrides: lis
 
 
 def main() -> None:
+    from results_page import emit  # benchmarks/ is on sys.path when run as a script
+
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--address", required=True, help="HOST:PORT of a running cluster (cluster/start_head.sh)")
     parser.add_argument("--config", default="tune_configs/maintenance/quickstart.yaml")
@@ -86,12 +88,7 @@ def main() -> None:
     by_n = {row["runners"]: row for row in results["rows"]}
     if 1 in by_n and 2 in by_n:
         results["ratio_2_over_1"] = by_n[2]["env_steps_per_s"] / by_n[1]["env_steps_per_s"]
-    results["load_at_end"] = os.getloadavg()[0]
-    text = json.dumps(results, indent=1)
-    print(text)
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(text + "\n")
+    emit(results, args.out)
 
 
 if __name__ == "__main__":

@@ -6,7 +6,9 @@ this directory on ``sys.path``).
 
 from __future__ import annotations
 
+import json
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -37,3 +39,13 @@ def seed_stats(values: list[float]) -> tuple[float, float, float]:
     std = math.sqrt(sum((v - mu) ** 2 for v in values) / n)
     sample_sd = math.sqrt(sum((v - mu) ** 2 for v in values) / (n - 1)) if n > 1 else float("nan")
     return mu, std, t975(n - 1) * sample_sd / math.sqrt(n) if n > 1 else float("nan")
+
+
+def emit(results: dict, out: str | None) -> None:
+    """Stamp ``results["load_at_end"]``, print them as JSON and, with ``out``, write them there (raw data)."""
+    results["load_at_end"] = os.getloadavg()[0]
+    text = json.dumps(results, indent=1)
+    print(text)
+    if out:
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        Path(out).write_text(text + "\n")

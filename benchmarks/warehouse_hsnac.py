@@ -150,35 +150,31 @@ def cmd_report(args) -> None:
     print(f"curves: {out / f'curves_{args.tag}.png'} (numbers: {out}/curve_*_{args.tag}.json)")
 
 
-def cmd_throughput(args) -> None:
-    import rllib_ext.training as tr
+def core_fm_steps_per_s(config, seconds: float) -> float:
+    """The raw simulator's speed: ``WarehouseCore.step`` with FM deciding, for ``seconds`` of wall-clock."""
     from envs.warehouse import WarehouseCore, make_policy
-    from rllib_ext.experiment import load_experiment
-    from rllib_ext.warehouse.env import WarehouseMultiAgentEnv
 
-    experiment = load_experiment(args.config)
-    config = experiment.env.config
-    model = experiment.sections["model"]
-    results = {}
-
-    # 1. Raw simulator: FM deciding + core.step.
     core, fm = WarehouseCore(config), make_policy("fm")
     steps, t0, seed = 0, time.perf_counter(), 0
-    while time.perf_counter() - t0 < args.seconds:
+    while time.perf_counter() - t0 < seconds:
         core.reset(seed)
         fm.reset(core)
-        while not core.done and time.perf_counter() - t0 < args.seconds:
+        while not core.done and time.perf_counter() - t0 < seconds:
             core.step(fm(core))
             steps += 1
         seed += 1
-    results["core_fm_steps_per_s"] = steps / (time.perf_counter() - t0)
+    return steps / (time.perf_counter() - t0)
 
-    # 2. The RLlib-facing env alone, random masked actions.
+
+def view_random_steps_per_s(config, model, seconds: float) -> tuple[float, float]:
+    """(env steps/s, warehouse steps/s) of the RLlib-facing HSNAC/SNAC env alone, random legal actions."""
+    from rllib_ext.warehouse.env import WarehouseMultiAgentEnv
+
     env = WarehouseMultiAgentEnv(warehouse=config, model=model)
     rng = np.random.default_rng(0)
     env_steps, t0 = 0, time.perf_counter()
     obs, _ = env.reset(seed=0)
-    while time.perf_counter() - t0 < args.seconds:
+    while time.perf_counter() - t0 < seconds:
         obs, _, term, trunc, _ = env.step(
             {a: int(rng.choice(np.flatnonzero(o["action_mask"]))) for a, o in obs.items()}
         )
@@ -186,8 +182,23 @@ def cmd_throughput(args) -> None:
         if term["__all__"] or trunc["__all__"]:
             obs, _ = env.reset()
     dt = time.perf_counter() - t0
-    results["env_random_env_steps_per_s"] = env_steps / dt
-    results["env_random_warehouse_steps_per_s"] = env.total_warehouse_steps / dt
+    return env_steps / dt, env.total_warehouse_steps / dt
+
+
+def cmd_throughput(args) -> None:
+    import rllib_ext.training as tr
+    from rllib_ext.experiment import load_experiment
+
+    experiment = load_experiment(args.config)
+    config = experiment.env.config
+    model = experiment.sections["model"]
+    results = {}
+
+    # 1. Raw simulator (FM deciding); 2. the RLlib-facing env alone, random masked actions.
+    results["core_fm_steps_per_s"] = core_fm_steps_per_s(config, args.seconds)
+    env_steps, warehouse_steps = view_random_steps_per_s(config, model, args.seconds)
+    results["env_random_env_steps_per_s"] = env_steps
+    results["env_random_warehouse_steps_per_s"] = warehouse_steps
 
     # 3. Through RLlib's local EnvRunner (module inference + connectors + episodes).
     algo = tr.build_algorithm_config(experiment).build_algo()

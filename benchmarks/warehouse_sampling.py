@@ -28,9 +28,6 @@ import json
 import os
 import platform
 import time
-from pathlib import Path
-
-import numpy as np
 
 ROWS = (("rllib", 1), ("rllib", 4), ("vector", 4), ("vector", 8))
 
@@ -55,10 +52,11 @@ def main() -> None:
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
 
+    from results_page import emit  # benchmarks/ is on sys.path when run as a script
+    from warehouse_hsnac import core_fm_steps_per_s, view_random_steps_per_s
+
     import rllib_ext.training as tr
-    from envs.warehouse import WarehouseCore, make_policy
     from rllib_ext.experiment import load_experiment
-    from rllib_ext.warehouse.env import WarehouseMultiAgentEnv
 
     experiment = load_experiment(args.config)
     results: dict = {
@@ -72,28 +70,9 @@ def main() -> None:
     }
     rows = results["rows"]
 
-    core, fm = WarehouseCore(experiment.env.config), make_policy("fm")
-    steps, seed, t0 = 0, 0, time.perf_counter()
-    while time.perf_counter() - t0 < args.seconds:
-        core.reset(seed)
-        fm.reset(core)
-        while not core.done and time.perf_counter() - t0 < args.seconds:
-            core.step(fm(core))
-            steps += 1
-        seed += 1
-    rows["core_fm"] = {"warehouse_steps_per_s": steps / (time.perf_counter() - t0)}
-
-    env = WarehouseMultiAgentEnv(warehouse=experiment.env.config, model=experiment.sections["model"])
-    rng = np.random.default_rng(0)
-    obs, _ = env.reset(seed=0)
-    t0 = time.perf_counter()
-    while time.perf_counter() - t0 < args.seconds:
-        obs, _, term, trunc, _ = env.step(
-            {a: int(rng.choice(np.flatnonzero(o["action_mask"]))) for a, o in obs.items()}
-        )
-        if term["__all__"] or trunc["__all__"]:
-            obs, _ = env.reset()
-    rows["view_random"] = {"warehouse_steps_per_s": env.total_warehouse_steps / (time.perf_counter() - t0)}
+    rows["core_fm"] = {"warehouse_steps_per_s": core_fm_steps_per_s(experiment.env.config, args.seconds)}
+    _, warehouse_steps = view_random_steps_per_s(experiment.env.config, experiment.sections["model"], args.seconds)
+    rows["view_random"] = {"warehouse_steps_per_s": warehouse_steps}
     print(json.dumps({k: rows[k] for k in ("core_fm", "view_random")}), flush=True)
 
     for name in args.rows:
@@ -135,12 +114,7 @@ def main() -> None:
             if ref and key.startswith(kind + "/") and key != f"{kind}/rllib_k1":
                 ratios[f"{key}/rllib_k1"] = row["warehouse_steps_per_s"] / ref["warehouse_steps_per_s"]
     results["ratios"] = ratios
-    results["load_at_end"] = os.getloadavg()[0]
-    text = json.dumps(results, indent=1)
-    print(text)
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(text + "\n")
+    emit(results, args.out)
 
 
 if __name__ == "__main__":

@@ -168,6 +168,12 @@ class MultiAgentVectorEnvRunner(MultiAgentEnvRunner):
                     "overrides it); use training.sampler: rllib"
                 )
         self._copies = [env.unwrapped for env in self.env.unwrapped.envs]
+        first = self._copies[0]
+        self._obs_spaces = {a: first.get_observation_space(a) for a in first.possible_agents}
+        self._act_spaces = {a: first.get_action_space(a) for a in first.possible_agents}
+        self._episode_start_wanted = bool(self.config.callbacks_on_episode_start) or any(
+            type(cb).on_episode_start is not RLlibCallback.on_episode_start for cb in self._callbacks
+        )
         self._chunks: list[_Chunk] = [_Chunk() for _ in self._copies]  # replaced at the first reset
         self._needs_initial_reset = True
         if self.worker_index:  # a remote actor owns one CPU; more torch threads only contend
@@ -218,7 +224,8 @@ class MultiAgentVectorEnvRunner(MultiAgentEnvRunner):
             chunk.modules[agent] = self.config.policy_mapping_fn(agent, None)
         chunk.to_act = dict(obs)
         self._chunks[k] = chunk
-        self._episode_callback("on_episode_start", k, self._episode(chunk, final=False))
+        if self._episode_start_wanted:  # the episode object is built only for a callback that reads it
+            self._episode_callback("on_episode_start", k, self._episode(chunk, final=False))
 
     def _reset_all(self) -> None:
         self._ongoing_episodes_for_metrics.clear()
@@ -253,7 +260,7 @@ class MultiAgentVectorEnvRunner(MultiAgentEnvRunner):
                     if not explore:
                         dist = dist.to_deterministic()
                     chosen = dist.sample()
-                    logp = out.get(Columns.ACTION_LOGP, dist.logp(chosen))
+                    logp = out[Columns.ACTION_LOGP] if Columns.ACTION_LOGP in out else dist.logp(chosen)
             columns = {key: value.numpy() for key, value in out.items() if key not in _NOT_STORED}
             if logp is not None:
                 columns[Columns.ACTION_LOGP] = logp.numpy()
@@ -324,11 +331,10 @@ class MultiAgentVectorEnvRunner(MultiAgentEnvRunner):
         self, chunk: _Chunk, *, final: bool, terminated: bool = False, truncated: bool = False
     ) -> MultiAgentEpisode:
         """The chunk as a ``MultiAgentEpisode`` (every agent with at least one completed step; at reset: first obs)."""
-        copy = self._copies[0]
         episode = MultiAgentEpisode(
             id_=chunk.id_,
-            observation_space={a: copy.get_observation_space(a) for a in copy.possible_agents},
-            action_space={a: copy.get_action_space(a) for a in copy.possible_agents},
+            observation_space=self._obs_spaces,
+            action_space=self._act_spaces,
             agent_to_module_mapping_fn=self.config.policy_mapping_fn,
             env_t_started=chunk.env_t_started,
         )

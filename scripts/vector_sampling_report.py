@@ -35,31 +35,20 @@ BEGIN, END = "<!-- tables:begin -->", "<!-- tables:end -->"
 EVAL_EPISODES = 50
 
 
-def _evaluate_final(trial_dir: Path) -> dict:
-    """``coopmarl evaluate`` (greedy, 50 episodes, seed 1000) of the trial's last checkpoint: per-episode means."""
+def _evaluate(checkpoint: Path, episodes: int, *extra: str) -> dict:
+    """``coopmarl evaluate CHECKPOINT --episodes N --seed 1000 [extra] --json``: its JSON object."""
     import subprocess
 
+    cmd = [sys.executable, "-m", "rllib_ext", "evaluate", str(checkpoint), "--episodes", str(episodes)]
+    cmd += ["--seed", "1000", *extra, "--json", "--quiet"]
+    out = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, check=True)
+    return json.loads(out.stdout)
+
+
+def _evaluate_final(trial_dir: Path) -> dict:
+    """``coopmarl evaluate`` (greedy, 50 episodes, seed 1000) of the trial's last checkpoint: per-episode means."""
     checkpoint = sorted(trial_dir.glob("checkpoint_*"))[-1]
-    out = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "rllib_ext",
-            "evaluate",
-            str(checkpoint),
-            "--episodes",
-            str(EVAL_EPISODES),
-            "--seed",
-            "1000",
-            "--json",
-            "--quiet",
-        ],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        check=True,
-    )
-    result = json.loads(out.stdout)
+    result = _evaluate(checkpoint, EVAL_EPISODES)
     return {
         "checkpoint": checkpoint.name,
         "episodes": EVAL_EPISODES,
@@ -103,19 +92,12 @@ def collect_warehouse(exp_dir: Path) -> None:
     greedy policy of a 30-iteration run deadlocks, see tests/rllib/test_warehouse_learning.py), the same
     episodes for every trial, with FM, PDM and random on them.
     """
-    import subprocess
-
     trials = []
     for params in sorted(exp_dir.glob("*/params.json")):
         grid = json.loads(params.read_text()).get("grid", {})
         rows = [json.loads(line) for line in (params.parent / "result.json").read_text().splitlines() if line.strip()]
         checkpoint = sorted(params.parent.glob("checkpoint_*"))[-1]
-        out = subprocess.run(
-            [sys.executable, "-m", "rllib_ext", "evaluate", str(checkpoint), "--episodes",
-             str(WAREHOUSE_EVAL_EPISODES), "--seed", "1000", "--explore", "--json", "--quiet"],
-            capture_output=True, text=True, cwd=ROOT, check=True,
-        )  # fmt: skip
-        result = json.loads(out.stdout)
+        result = _evaluate(checkpoint, WAREHOUSE_EVAL_EPISODES, "--explore")
         trials.append(
             {
                 "sampler": grid["training.sampler"],
@@ -221,14 +203,22 @@ def tables() -> str:
     return "\n".join(out).rstrip() + "\n"
 
 
+def _run_header(path: Path, d: dict) -> str:
+    """The line above a benchmark run's table: file, command, load, and the code it ran where recorded."""
+    code = f"; code: {d['code']}" if d.get("code") else ""
+    return (
+        f"**{path.name}** (`{d['command']}`; load average {d['load_at_start']:.2f} at the start, "
+        f"{d['load_at_end']:.2f} at the end){code}"
+    )
+
+
 def _warehouse_tables() -> list[str]:
     out: list[str] = []
     for path in sorted(DATA.glob("warehouse_run*.json")):
         d = json.loads(path.read_text())
         rows = d["rows"]
         out += [
-            f"**{path.name}** (`{d['command']}`; load average {d['load_at_start']:.2f} at the start, "
-            f"{d['load_at_end']:.2f} at the end)" + (f"; code: {d['code']}" if d.get("code") else ""),
+            _run_header(path, d),
             "",
             "| row | warehouse steps / s | env steps / s | s per training iteration |",
             "|---|---|---|---|",
@@ -244,8 +234,7 @@ def _warehouse_tables() -> list[str]:
     for path in sorted(DATA.glob("minibatches_run*.json")):
         d = json.loads(path.read_text())
         out += [
-            f"**{path.name}** (`{d['command']}`; load average {d['load_at_start']:.2f} at the start, "
-            f"{d['load_at_end']:.2f} at the end)",
+            _run_header(path, d),
             "",
             "| config | rows per module | minibatch, epochs | minibatches | RLlib s per pass | ours s per pass | RLlib / ours |",
             "|---|---|---|---|---|---|---|",
@@ -261,8 +250,7 @@ def _warehouse_tables() -> list[str]:
     for path in sorted(DATA.glob("remote_*_run*.json")):
         d = json.loads(path.read_text())
         out += [
-            f"**{path.name}** (`{d['command']}`; load average {d['load_at_start']:.2f} at the start, "
-            f"{d['load_at_end']:.2f} at the end)",
+            _run_header(path, d),
             "",
             "| remote runners | env steps / s | s per iteration | sampling (s) | learner update (s) | weight sync (s) |",
             "|---|---|---|---|---|---|",

@@ -108,6 +108,26 @@ class WarehouseFeatures:
             ]
         ).astype(np.float32)
 
+    def _requests(self, tgt: np.ndarray, A: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per item location ``< A``: AGVs waiting there with the line open, AGVs heading there with it open,
+        and the soonest such AGV's remaining distance (0 when one waits; inf where none). ``tgt``: every
+        worker's target, or its location when at rest."""
+        core = self.core
+        waiting = np.zeros(A, dtype=np.float32)
+        heading = np.zeros(A, dtype=np.float32)
+        eta = np.full(A, np.inf, dtype=np.float32)
+        for v in range(core.V):
+            loc = int(tgt[v])
+            if loc >= A or not (core.need[v] & (core.order_items[v] == loc)).any():
+                continue
+            if core.target[v] < 0:
+                waiting[loc] += 1.0
+                eta[loc] = 0.0
+            else:
+                heading[loc] += 1.0
+                eta[loc] = min(eta[loc], core.remaining[v] / self.dist_scale)
+        return waiting, heading, eta
+
     def action_features(self, c: dict[str, np.ndarray], i: int) -> np.ndarray:
         """``[A, ACTION_FEATURES]`` per-target features of worker ``i`` (``action_features``; ours).
 
@@ -154,19 +174,7 @@ class WarehouseFeatures:
                 ],
                 axis=1,
             )
-        waiting = np.zeros(A, dtype=np.float32)
-        heading = np.zeros(A, dtype=np.float32)
-        eta = np.full(A, np.inf, dtype=np.float32)
-        for v in range(V):
-            loc = int(tgt[v])
-            if loc >= A or not (core.need[v] & (core.order_items[v] == loc)).any():
-                continue
-            if core.target[v] < 0:
-                waiting[loc] += 1.0
-                eta[loc] = 0.0
-            else:
-                heading[loc] += 1.0
-                eta[loc] = min(eta[loc], core.remaining[v] / scale)
+        waiting, heading, eta = self._requests(tgt, A)
         requested = ((waiting + heading) > 0).astype(np.float32)
         meet = np.where(requested > 0, np.minimum(np.maximum(d_me, eta), 1.0), 1.0).astype(np.float32)
         others = np.delete(tgt[V:], i - V)
@@ -252,19 +260,7 @@ class WarehouseFeatures:
             cur = c["cur"][pickers]
             ok = cur < A
             here[rows[ok], cur[ok]] = 1.0
-            waiting = np.zeros(A, dtype=np.float32)
-            heading = np.zeros(A, dtype=np.float32)
-            eta = np.full(A, np.inf, dtype=np.float32)
-            for v in range(V):  # the AGVs' requests: shared by every picker
-                loc = int(tgt[v])
-                if loc >= A or not (core.need[v] & (core.order_items[v] == loc)).any():
-                    continue
-                if core.target[v] < 0:
-                    waiting[loc] += 1.0
-                    eta[loc] = 0.0
-                else:
-                    heading[loc] += 1.0
-                    eta[loc] = min(eta[loc], core.remaining[v] / scale)
+            waiting, heading, eta = self._requests(tgt, A)  # shared by every picker
             requested = ((waiting + heading) > 0).astype(np.float32)
             meet = np.where(requested > 0, np.minimum(np.maximum(d_me, eta), 1.0), 1.0).astype(np.float32)
             t = tgt[V:]

@@ -220,7 +220,6 @@ class WarehouseHierarchy:
         if episode_seed is None:
             episode_seed = int(self._seed_rng.integers(2**31))
         self.core.reset(int(episode_seed))
-        self._cache = None
         self.agents = list(self.possible_agents)
         self.warehouse_steps = 0
         self.fallbacks = 0
@@ -293,7 +292,6 @@ class WarehouseHierarchy:
         targets = np.full(core.W, -1, dtype=np.int64)
         targets[self.pending] = self._chosen(action_dict, self.workers)
         offset = self.config.reward_offset
-        self._cache = None
         rewards = core.step(targets).astype(np.float64) + offset
         self.warehouse_steps += 1
         self.total_warehouse_steps += 1
@@ -337,9 +335,9 @@ class WarehouseHierarchy:
         """The shared pieces of this decision point (features, masks; per-target features of ``which``).
 
         The core does not move between a manager step and the worker step that
-        follows it, so both phases of one decision point read one cache
-        (cleared whenever the view steps or resets the core, and keyed by the
-        core's episode and time, so a core stepped from outside is never read stale).
+        follows it, so both phases of one decision point read one cache, keyed
+        by the core's episode and time (it is rebuilt whenever the core has
+        stepped or reset, from here or from outside).
         """
         point = self._cache
         key = (self.core.episode, self.core.t)

@@ -101,8 +101,7 @@ class WorkerActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
     def _forward_exploration(self, batch: dict[str, Any], **kwargs) -> dict[str, Any]:
         return {Columns.ACTION_DIST_INPUTS: self.logits(batch[Columns.OBS], legal_only=True)}
 
-    def _forward_train(self, batch: dict[str, Any], **kwargs) -> dict[str, Any]:
-        return {Columns.ACTION_DIST_INPUTS: self.logits(batch[Columns.OBS], legal_only=True)}
+    _forward_train = _forward_exploration
 
     def compute_values(self, batch: dict[str, Any], embeddings: Any = None) -> torch.Tensor:
         return self.critic(batch[Columns.OBS]["observations"]).squeeze(-1)
