@@ -189,10 +189,66 @@ def repair_deleted_checkpoints(exp_dir: Path) -> list[str]:
         entry[0] = json.dumps(trial, indent=2, cls=TuneFunctionEncoder)
         entry[1] = json.dumps(meta, indent=2, cls=TuneFunctionEncoder)
     if repaired:
-        backup = state_file.with_name(state_file.name + ".bak")
-        if not backup.exists():
-            backup.write_bytes(state_file.read_bytes())
-        tmp = state_file.with_name(state_file.name + ".tmp")
-        tmp.write_text(json.dumps(data, cls=TuneFunctionEncoder))
-        os.replace(tmp, state_file)
+        _rewrite_state(state_file, data)
     return repaired
+
+
+def _rewrite_state(state_file: Path, data: dict[str, Any]) -> None:
+    """Write Tune's experiment state atomically, keeping the first original beside it (``.bak``)."""
+    from ray.tune.utils.serialization import TuneFunctionEncoder
+
+    backup = state_file.with_name(state_file.name + ".bak")
+    if not backup.exists():
+        backup.write_bytes(state_file.read_bytes())
+    tmp = state_file.with_name(state_file.name + ".tmp")
+    tmp.write_text(json.dumps(data, cls=TuneFunctionEncoder))
+    os.replace(tmp, state_file)
+
+
+def finish_trials_at_their_stop(exp_dir: Path) -> list[str]:
+    """Mark TERMINATED each unfinished trial whose latest checkpoint already reached its last iteration.
+
+    Tune checkpoints a trial's last iteration (``checkpoint_at_end``) before it marks the trial
+    TERMINATED, and saves its experiment state only every ``training.experiment_state_every_s``.
+    A driver killed in between leaves a state with the trial RUNNING and its final checkpoint
+    registered. Tune's resume restores such a trial and checks its stopping criteria only on the
+    next result, so the trial would train one iteration past ``training.iterations``. Such a trial
+    is finished: its status becomes TERMINATED and its last result that checkpoint's row. Run after
+    :func:`repair_deleted_checkpoints` (which may change a trial's latest checkpoint). Local
+    experiment directories only; the state is unpickled, as Tune's own restore does.
+
+    Returns one line per finished trial.
+    """
+    from ray.tune.execution.experiment_state import _find_newest_experiment_checkpoint
+    from ray.tune.utils.serialization import TuneFunctionDecoder, TuneFunctionEncoder
+
+    state_path = _find_newest_experiment_checkpoint(str(exp_dir))
+    if state_path is None:
+        return []
+    state_file = Path(state_path)
+    data = json.loads(state_file.read_text())
+    finished: list[str] = []
+    for entry in data.get("trial_data", []):
+        trial = json.loads(entry[0], cls=TuneFunctionDecoder, allow_cloudpickle=True)
+        if trial.get("status") in ("TERMINATED", "ERROR"):
+            continue
+        stop_at = (trial.get("stopping_criterion") or {}).get("training_iteration")
+        meta = json.loads(entry[1], cls=TuneFunctionDecoder, allow_cloudpickle=True)
+        latest = getattr(meta.get("checkpoint_manager"), "latest_checkpoint_result", None)
+        if stop_at is None or latest is None:
+            continue
+        reached = int(latest.metrics.get("training_iteration", 0))
+        if reached < stop_at or not Path(latest.checkpoint.path).exists():
+            continue
+        trial["status"] = "TERMINATED"
+        if int((meta.get("last_result") or {}).get("training_iteration", 0)) < reached:
+            meta["last_result"] = dict(latest.metrics)
+        finished.append(
+            f"{Path(latest.checkpoint.path).parent.name}: saved as unfinished, but its checkpoint "
+            f"{Path(latest.checkpoint.path).name} is of its last iteration ({reached}); it stays finished"
+        )
+        entry[0] = json.dumps(trial, indent=2, cls=TuneFunctionEncoder)
+        entry[1] = json.dumps(meta, indent=2, cls=TuneFunctionEncoder)
+    if finished:
+        _rewrite_state(state_file, data)
+    return finished

@@ -367,7 +367,7 @@ def run(
         if isinstance(path, Path):
             guards.check_resume_config(path, experiment)
             lock = guards.lock_experiment(path)
-            for line in guards.repair_deleted_checkpoints(path):
+            for line in guards.repair_deleted_checkpoints(path) + guards.finish_trials_at_their_stop(path):
                 print(f"coopmarl tune --resume: {line}", file=sys.stderr)
         else:  # remote: the lock is this machine's only (guards.lock_experiment needs a local directory)
             name = path.rstrip("/").rpartition("/")[2]

@@ -159,3 +159,48 @@ def test_sigkilled_sweep_resumes_without_rerunning_finished_trials(tmp_path):
         if any(r["iterations_since_restore"] < r["training_iteration"] for r in rows):
             resumed_from_checkpoint += 1
     assert resumed_from_checkpoint >= 1  # the interrupted trial continued, it did not start over
+
+
+def test_a_trial_saved_as_running_after_its_last_checkpoint_is_not_trained_again(tmp_path):
+    """The window of a kill between a trial's final checkpoint (``checkpoint_at_end``) and the state save that
+    marks it TERMINATED: Tune would restore it and train one iteration past ``training.iterations``. The test makes
+    that state every time by marking a finished trial RUNNING again, as the saved state had it."""
+    from ray.tune.execution.experiment_state import _find_newest_experiment_checkpoint
+    from ray.tune.utils.serialization import TuneFunctionDecoder, TuneFunctionEncoder
+
+    raw = {
+        "env": {"name": "maintenance", "config": {"topology": "star"}},
+        "algorithm": {"name": "a2c", "train_batch_size": 200},
+        "model": {"critic": "iac", "actor_hidden": [16, 16], "critic_hidden": [16, 16]},
+        "training": {"iterations": 2, "output_dir": str(tmp_path / "results"), "name": "done"},
+    }
+    cfg = tmp_path / "done.yaml"
+    cfg.write_text(yaml.safe_dump(raw))
+    first = subprocess.run(
+        [sys.executable, "-m", "rllib_ext", "tune", str(cfg), "--json"], capture_output=True, text=True, timeout=300
+    )
+    assert first.returncode == 0, first.stderr[-3000:]
+    exp_dir = tmp_path / "results" / "done"
+    (trial_dir,) = (p.parent for p in exp_dir.glob("*/params.json"))
+    before = (trial_dir / "result.json").read_bytes()
+    state_file = Path(_find_newest_experiment_checkpoint(str(exp_dir)))
+    data = json.loads(state_file.read_text())
+    (entry,) = data["trial_data"]
+    trial = json.loads(entry[0], cls=TuneFunctionDecoder, allow_cloudpickle=True)
+    assert trial["status"] == "TERMINATED"
+    trial["status"] = "RUNNING"
+    entry[0] = json.dumps(trial, indent=2, cls=TuneFunctionEncoder)
+    state_file.write_text(json.dumps(data, cls=TuneFunctionEncoder))
+
+    out = subprocess.run(
+        [sys.executable, "-m", "rllib_ext", "tune", str(cfg), "--resume", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert (trial_dir / "result.json").read_bytes() == before  # no third iteration, no row rewritten
+    assert f"{trial_dir.name}: saved as unfinished" in out.stderr, out.stderr[-3000:]
+    summary = json.loads(out.stdout.strip().splitlines()[-1])
+    assert summary["trials"] == 1 and summary["failed_trials"] == 0
+    assert summary["latest_checkpoint"] is not None
