@@ -35,6 +35,7 @@ from ray.rllib.core.learner.learner import ENTROPY_KEY, POLICY_LOSS_KEY, VF_LOSS
 from ray.rllib.evaluation.postprocessing import Postprocessing
 
 from rllib_ext.checkpoints import write_experiment
+from rllib_ext.gradients import FusedFiniteCheckMixin
 from rllib_ext.minibatches import IndexedMinibatchesMixin
 from rllib_ext.smdp import SMDPLearnerMixin
 from rllib_ext.training import resolve_trial_config
@@ -86,11 +87,15 @@ class SeparateLRMixin(ConfiguredLRMixin):
             )
 
 
-class CoopPPOTorchLearner(IndexedMinibatchesMixin, SMDPLearnerMixin, SeparateLRMixin, PPOTorchLearner):
+class CoopPPOTorchLearner(
+    FusedFiniteCheckMixin, IndexedMinibatchesMixin, SMDPLearnerMixin, SeparateLRMixin, PPOTorchLearner
+):
     """RLlib's PPO loss with separate actor / critic learning rates."""
 
 
-class A2CTorchLearner(IndexedMinibatchesMixin, SMDPLearnerMixin, SeparateLRMixin, PPOTorchLearner):
+class A2CTorchLearner(
+    FusedFiniteCheckMixin, IndexedMinibatchesMixin, SMDPLearnerMixin, SeparateLRMixin, PPOTorchLearner
+):
     """Advantage actor-critic loss (thesis Algorithm 3) on the PPO pipeline."""
 
     def compute_loss_for_module(self, *, module_id, config, batch, fwd_out):

@@ -16,6 +16,8 @@ from ray.rllib.core.columns import Columns
 from ray.rllib.core.learner.learner import POLICY_LOSS_KEY, VF_LOSS_KEY
 from ray.rllib.core.learner.torch.torch_learner import TorchLearner
 
+from rllib_ext.gradients import FusedFiniteCheckMixin
+
 POLICY_KEY = "mcts_policy"
 TARGET_KEY = "ranked_reward"
 
@@ -31,7 +33,7 @@ def alphazero_loss(
     return value_loss, policy_loss
 
 
-class AlphaZeroTorchLearner(TorchLearner):
+class AlphaZeroTorchLearner(FusedFiniteCheckMixin, TorchLearner):
     def compute_loss_for_module(self, *, module_id, config, batch, fwd_out):
         value_loss, policy_loss = alphazero_loss(
             fwd_out[Columns.ACTION_DIST_INPUTS], fwd_out[Columns.VF_PREDS], batch[POLICY_KEY], batch[TARGET_KEY]

@@ -28,6 +28,7 @@ from typing import Any
 from ray.rllib.core.columns import Columns
 from ray.rllib.core.learner.torch.torch_learner import TorchLearner
 
+from rllib_ext.gradients import FusedFiniteCheckMixin
 from rllib_ext.learners import ConfiguredLRMixin
 from rllib_ext.referential import biases
 from rllib_ext.referential.modules import NO_MESSAGE_LOGITS, ListenerModule
@@ -35,7 +36,7 @@ from rllib_ext.referential.modules import NO_MESSAGE_LOGITS, ListenerModule
 EPOCH_KEY = "comm_epoch"
 
 
-class EcclesLearner(ConfiguredLRMixin, TorchLearner):
+class EcclesLearner(FusedFiniteCheckMixin, ConfiguredLRMixin, TorchLearner):
     """REINFORCE + positive signalling (speakers) / positive listening (listeners).
 
     Every loss weight is read from ``learner_config_dict`` at each update and a restored
