@@ -127,6 +127,8 @@ class Eccles(CoopmarlParamSpace, Algorithm):
         self.pairwise_player = GamePlayer(pcore, self.speakers, self.listeners, self.partner_ids)
         self.eval_seed = seed + 1_000_003
         self.updates_per_iteration = self.algo["updates_per_iteration"] or math.ceil(self.train_size / b)
+        #: the learner trains on the play's own forward pass (rllib_ext.referential.modules); False recomputes it
+        self.reuse_play_pass = True
         # driver-side schedule state (saved in checkpoints)
         self.updates = 0
         self.episodes = 0
@@ -192,7 +194,7 @@ class Eccles(CoopmarlParamSpace, Algorithm):
             pairing = self.pairing()
             if self.env_kind == "carousel":
                 phase = schedule_phase(self.env_config, self.episodes)
-            played = self.player.play(self._modules(), pairing)
+            played = self.player.play(self._modules(), pairing, train=self.reuse_play_pass)
             batch = MultiAgentBatch(
                 {mid: SampleBatch(cols) for mid, cols in played.columns.items()}, env_steps=b * self.num_pairs
             )

@@ -24,6 +24,17 @@ The listener's :meth:`_forward_train` also returns the message-free pass
 (``no_message_logits``: the same network with the message input zeroed),
 which the positive-listening bias needs.
 
+One pass for playing and learning: a training round is played on the Learner's own
+modules (one local Learner, in the algorithm's process), and REINFORCE on a one-shot game
+trains on exactly the observations the round was played on, with the same weights. So the
+player calls :meth:`CommModule.play_pass`: the training pass, with its graph, whose logits
+the messages and answers are sampled from. The module keeps it, and the Learner's next
+``forward_train`` returns it instead of computing the same pass again, when it is given
+the very tensors the round was played on and no parameter has changed since (the
+``(id, _version)`` of every parameter; an optimizer step or a weight load changes them).
+Any other ``forward_train`` computes the pass. The losses and gradients are the same either
+way (tests/rllib/test_comm_learner.py).
+
 Shapes: observations are Dicts of ``[B, ...]`` tensors; logits ``[B, |M|]``
 (speaker) or ``[B, 2C - 1]`` (listener).
 """
@@ -106,6 +117,7 @@ class CommModule(TorchRLModule):
         out_dim = int(self.action_space.n)
         num_heads = self.num_partners if self.multi_head else 1
         self.heads = nn.ModuleList(head(in_dim, hidden, out_dim) for _ in range(num_heads))
+        self._kept_pass: tuple | None = None
 
     # -------------------------------------------------------------- hooks
     def extra_inputs(self) -> int:
@@ -154,6 +166,27 @@ class CommModule(TorchRLModule):
         features = self.trunk(obs["image"].float())
         return {Columns.ACTION_DIST_INPUTS: self.apply_heads(obs, features)}
 
+    def train_outputs(self, batch) -> dict:
+        """What the loss reads: the logits (the listener adds its message-free logits)."""
+        return self._forward(batch)
+
+    def _forward_train(self, batch, **kwargs):
+        kept, self._kept_pass = self._kept_pass, None  # used at most once
+        if kept is not None:
+            image, weights, out = kept
+            if batch[Columns.OBS]["image"] is image and weights == self._weights_version():
+                return out
+        return self.train_outputs(batch)
+
+    def play_pass(self, batch) -> torch.Tensor:
+        """The training pass on ``batch``, kept (with its graph) for the next ``forward_train``; the logits, detached."""
+        out = self.train_outputs(batch)
+        self._kept_pass = (batch[Columns.OBS]["image"], self._weights_version(), out)
+        return out[Columns.ACTION_DIST_INPUTS].detach()
+
+    def _weights_version(self) -> tuple:
+        return tuple((id(p), p._version) for p in self.parameters())
+
 
 class SpeakerModule(CommModule):
     """The speaker: image (+ partner id) -> message logits ``[B, |M|]``."""
@@ -173,7 +206,7 @@ class ListenerModule(CommModule):
             message, received = torch.zeros_like(message), torch.zeros_like(received)
         return parts + [message, received]
 
-    def _forward_train(self, batch, **kwargs):
+    def train_outputs(self, batch) -> dict:
         obs = batch[Columns.OBS]
         features = self.trunk(obs["image"].float())
         return {

@@ -59,41 +59,59 @@ class GamePlayer:
         #: that owns one can save and restore it, so a restored run samples what it would have.
         self.generator = generator
 
-    def _act(self, module, obs: dict, greedy: bool) -> np.ndarray:
-        batch = {Columns.OBS: {k: torch.from_numpy(v) for k, v in obs.items()}}
-        with torch.no_grad():
-            logits = module.forward_inference(batch)[Columns.ACTION_DIST_INPUTS]
+    def _act(self, module, obs: dict, greedy: bool, train: dict | None) -> np.ndarray:
+        tensors = {k: torch.from_numpy(v) for k, v in obs.items()}
+        batch = {Columns.OBS: tensors}
+        if train is not None:  # a training round: the pass the learner will train on (rllib_ext.referential.modules)
+            logits = module.play_pass(batch)
+            train[id(obs)] = tensors
+        else:
+            with torch.no_grad():
+                logits = module.forward_inference(batch)[Columns.ACTION_DIST_INPUTS]
         if greedy:
             return logits.argmax(-1).numpy()
         probs = torch.softmax(logits, -1)  # what Categorical(logits=...).sample() draws from
         return torch.multinomial(probs, 1, True, generator=self.generator).squeeze(-1).numpy()
 
-    def play(self, modules, pairing: np.ndarray | None = None, greedy: bool = False) -> PlayedBatch:
-        """Reset the core (continuing its random stream) and play one round of every game."""
+    def play(
+        self, modules, pairing: np.ndarray | None = None, greedy: bool = False, train: bool = False
+    ) -> PlayedBatch:
+        """Reset the core (continuing its random stream) and play one round of every game.
+
+        ``train``: a round the Learner trains on next. Each module's training pass is kept for it
+        (:meth:`CommModule.play_pass <rllib_ext.referential.modules.CommModule.play_pass>`), and the
+        columns are torch tensors, the observations the very ones the pass read.
+        """
+        kept: dict | None = {} if train else None
         played = play_round(
             self.core,
             self.n,
-            speak=lambda s, obs: self._act(modules[self.speakers[s]], obs, greedy),
-            listen=lambda j, obs: self._act(modules[self.listeners[j]], obs, greedy),
+            speak=lambda s, obs: self._act(modules[self.speakers[s]], obs, greedy, kept),
+            listen=lambda j, obs: self._act(modules[self.listeners[j]], obs, greedy, kept),
             pairing=pairing,
             partner_ids=self.partner_ids,
         )
         b, rewards = self.per_pair, played.rewards
+
+        def column(obs: dict, actions: np.ndarray, games) -> dict:
+            out = {
+                Columns.OBS: obs,
+                Columns.ACTIONS: actions[games],
+                Columns.REWARDS: rewards[games].astype(np.float32),
+            }
+            if kept is None:
+                return out
+            return {
+                Columns.OBS: kept[id(obs)],
+                Columns.ACTIONS: torch.from_numpy(out[Columns.ACTIONS]),
+                Columns.REWARDS: torch.from_numpy(out[Columns.REWARDS]),
+            }
+
         columns: dict[str, dict] = {}
         for s, mid in enumerate(self.speakers):
-            games = slice(s * b, (s + 1) * b)
-            columns[mid] = {
-                Columns.OBS: played.speaker_obs[s],
-                Columns.ACTIONS: played.messages[games],
-                Columns.REWARDS: rewards[games].astype(np.float32),
-            }
+            columns[mid] = column(played.speaker_obs[s], played.messages, slice(s * b, (s + 1) * b))
         for j, mid in enumerate(self.listeners):
-            games = played.listener_games[j]
-            columns[mid] = {
-                Columns.OBS: played.listener_obs[j],
-                Columns.ACTIONS: played.actions[games],
-                Columns.REWARDS: rewards[games].astype(np.float32),
-            }
+            columns[mid] = column(played.listener_obs[j], played.actions, played.listener_games[j])
         return PlayedBatch(columns, played.messages, played.actions, rewards, played.speaker_labels, played.targets)
 
     def pairwise_rewards(self, modules, greedy: bool = True) -> np.ndarray:

@@ -193,3 +193,54 @@ def test_an_eccles_trial_restored_mid_run_trains_exactly_as_the_uninterrupted_on
         uninterrupted.stop()
         if restored is not None:
             restored.stop()
+
+
+@pytest.mark.parametrize("env", ["referential", "carousel"])
+def test_eccles_trains_on_the_plays_own_pass_exactly_as_on_a_recomputed_one(env, monkeypatch):
+    """The learner reuses each training round's forward pass (rllib_ext.referential.modules): the same weights,
+    the same Adam moments and the same metrics as recomputing the pass, and the pass really is reused."""
+    from rllib_ext.referential.modules import CommModule, ListenerModule, SpeakerModule
+
+    raw = dict(REFERENTIAL)
+    if env == "carousel":
+        raw = {**raw, "env": {"name": "carousel", "config": {"dataset": "digits", "num_pairs": 2}}}
+    algo_class = tr.algorithm_class(validate(raw))
+    calls = {"train_outputs": 0, "play_pass": 0}
+
+    def counting(name, original):
+        def counted(self, batch):
+            calls[name] += 1
+            return original(self, batch)
+
+        return counted
+
+    for cls, name in ((SpeakerModule, "train_outputs"), (ListenerModule, "train_outputs"), (CommModule, "play_pass")):
+        monkeypatch.setattr(cls, name, counting(name, getattr(cls, name)))
+    runs = {}
+    for reuse in (True, False):
+        algo = algo_class(config=param_space(raw, {}))
+        try:
+            algo.reuse_play_pass = reuse
+            calls.update(train_outputs=0, play_pass=0)
+            results = [algo.train() for _ in range(2)]
+            learner = learner_of(algo)
+            passes = 2 * algo.updates_per_iteration * len(list(learner.module.keys()))  # one per module per update
+            # reused: every training pass is the play's; recomputed: the play runs forward_inference, the learner trains
+            assert calls == (
+                {"train_outputs": passes, "play_pass": passes} if reuse else {"train_outputs": passes, "play_pass": 0}
+            )
+            keys = ("train_reward", "validation_accuracy", "episodes")
+            runs[reuse] = (
+                weights(learner),
+                adam_moments(learner),
+                [[r["comm"][k] for k in keys] for r in results],
+                [r["learners"][mid]["total_loss"] for r in results for mid in sorted(learner.module.keys())],
+            )
+        finally:
+            algo.stop()
+    assert_same(runs[True][0], runs[False][0])
+    assert runs[True][2] == runs[False][2]
+    assert runs[True][3] == runs[False][3]
+    for name in runs[True][1]:
+        for (m1, v1, s1), (m2, v2, s2) in zip(runs[True][1][name], runs[False][1][name]):
+            assert torch.equal(m1, m2) and torch.equal(v1, v2) and s1 == s2
