@@ -112,7 +112,14 @@ def start_ray(address: str | None) -> float:
             raise ConfigError(f"--address {address!r}: cannot connect to a Ray cluster there ({err})") from None
     else:
         ray.init(
-            num_cpus=tr.local_cpus(), include_dashboard=False, log_to_driver=False, runtime_env=worker_runtime_env()
+            num_cpus=tr.local_cpus(),
+            include_dashboard=False,
+            log_to_driver=False,
+            runtime_env=worker_runtime_env(),
+            # Ray starts one idle worker per CPU for the first driver, without this job's runtime env
+            # (worker_runtime_env), so no trial or EnvRunner can use them: they only take CPU (about 2 s
+            # of the 2 cores at each start) while the driver and the trial's own worker start.
+            _system_config={"prestart_worker_first_driver": False},
         )
     return float(ray.cluster_resources().get("CPU", 0))
 
