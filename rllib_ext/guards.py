@@ -120,10 +120,72 @@ def repair_deleted_checkpoints(exp_dir: Path) -> list[str]:
 
     Returns one line per repaired trial.
     """
+    return _edit_saved_trials(exp_dir, _repair_trial)
+
+
+def _repair_trial(trial: dict[str, Any], meta: dict[str, Any]) -> str | None:
+    """:func:`repair_deleted_checkpoints` for one trial of the saved state (edited in place); its line, or None."""
     import pickle
 
     from ray.train._internal.session import _TrainingResult
     from ray.tune import Checkpoint
+
+    manager: Any = meta.get("checkpoint_manager")
+    latest = getattr(manager, "latest_checkpoint_result", None)
+    if latest is None or getattr(latest.checkpoint.filesystem, "type_name", "local") != "local":
+        return None
+    if Path(latest.checkpoint.path).exists():
+        return None
+    trial_dir = Path(latest.checkpoint.path).parent
+    left = sorted(
+        (p for p in trial_dir.glob("checkpoint_*") if p.is_dir() and (p / "algorithm_state.pkl").is_file()),
+        key=_checkpoint_index,
+    )
+    known = {r.checkpoint.path for r in manager._checkpoint_results if Path(r.checkpoint.path).exists()}
+    manager._checkpoint_results = [r for r in manager._checkpoint_results if r.checkpoint.path in known]
+    manager._latest_checkpoint_result = None
+    rows = _iteration_rows(trial_dir)
+    usable = []
+    for path in left:
+        if str(path) in known:
+            usable.append(path)
+            continue
+        with open(path / "algorithm_state.pkl", "rb") as f:
+            iteration = int(pickle.load(f).get("training_iteration", 0))
+        if iteration not in rows:
+            # persisted by the trial but never logged by the driver: skipped, and overwritten later,
+            # as Tune does after any kill (its checkpoint index restarts from the one it continues from)
+            continue
+        manager.register_checkpoint(
+            _TrainingResult(
+                checkpoint=Checkpoint(str(path), filesystem=latest.checkpoint.filesystem), metrics=rows[iteration]
+            )
+        )
+        usable.append(path)
+    left = [p for p in usable if p.exists()]  # registering applies keep_checkpoints
+    if left:
+        newest = max(left, key=_checkpoint_index)
+        manager._latest_checkpoint_result = next(
+            (r for r in manager._checkpoint_results if r.checkpoint.path == str(newest)),
+            manager._latest_checkpoint_result,
+        )
+        trial["storage"].current_checkpoint_index = _checkpoint_index(newest)
+        return (
+            f"{trial_dir.name}: its saved checkpoint {Path(latest.checkpoint.path).name} was deleted "
+            f"by keep_checkpoints before the state was saved; continuing from {newest.name}"
+        )
+    manager._checkpoint_results = []
+    trial["storage"].current_checkpoint_index = -1
+    return f"{trial_dir.name}: no checkpoint of a logged iteration is left; the trial starts again from iteration 1"
+
+
+def _edit_saved_trials(exp_dir: Path, edit) -> list[str]:
+    """``edit(trial, meta)`` on every trial of the newest saved experiment state; the lines it returns.
+
+    ``trial`` and ``meta`` are the decoded state and run metadata of one trial. ``edit`` changes them in
+    place and returns a line saying what it did, or None to leave the trial as it was. When any line is
+    returned, the state file is rewritten atomically and the first original kept beside it (``.bak``).
+    """
     from ray.tune.execution.experiment_state import _find_newest_experiment_checkpoint
     from ray.tune.utils.serialization import TuneFunctionDecoder, TuneFunctionEncoder
 
@@ -132,77 +194,24 @@ def repair_deleted_checkpoints(exp_dir: Path) -> list[str]:
         return []
     state_file = Path(state_path)
     data = json.loads(state_file.read_text())
-    repaired: list[str] = []
+    lines: list[str] = []
     for entry in data.get("trial_data", []):
         trial = json.loads(entry[0], cls=TuneFunctionDecoder, allow_cloudpickle=True)
         meta = json.loads(entry[1], cls=TuneFunctionDecoder, allow_cloudpickle=True)
-        manager = meta.get("checkpoint_manager")
-        latest = getattr(manager, "latest_checkpoint_result", None)
-        if latest is None or getattr(latest.checkpoint.filesystem, "type_name", "local") != "local":
+        line = edit(trial, meta)
+        if line is None:
             continue
-        if Path(latest.checkpoint.path).exists():
-            continue
-        trial_dir = Path(latest.checkpoint.path).parent
-        left = sorted(
-            (p for p in trial_dir.glob("checkpoint_*") if p.is_dir() and (p / "algorithm_state.pkl").is_file()),
-            key=_checkpoint_index,
-        )
-        known = {r.checkpoint.path for r in manager._checkpoint_results if Path(r.checkpoint.path).exists()}
-        manager._checkpoint_results = [r for r in manager._checkpoint_results if r.checkpoint.path in known]
-        manager._latest_checkpoint_result = None
-        rows = _iteration_rows(trial_dir)
-        usable = []
-        for path in left:
-            if str(path) in known:
-                usable.append(path)
-                continue
-            with open(path / "algorithm_state.pkl", "rb") as f:
-                iteration = int(pickle.load(f).get("training_iteration", 0))
-            if iteration not in rows:
-                # persisted by the trial but never logged by the driver: skipped, and overwritten later,
-                # as Tune does after any kill (its checkpoint index restarts from the one it continues from)
-                continue
-            manager.register_checkpoint(
-                _TrainingResult(
-                    checkpoint=Checkpoint(str(path), filesystem=latest.checkpoint.filesystem), metrics=rows[iteration]
-                )
-            )
-            usable.append(path)
-        left = [p for p in usable if p.exists()]  # registering applies keep_checkpoints
-        if left:
-            newest = max(left, key=_checkpoint_index)
-            manager._latest_checkpoint_result = next(
-                (r for r in manager._checkpoint_results if r.checkpoint.path == str(newest)),
-                manager._latest_checkpoint_result,
-            )
-            trial["storage"].current_checkpoint_index = _checkpoint_index(newest)
-            repaired.append(
-                f"{trial_dir.name}: its saved checkpoint {Path(latest.checkpoint.path).name} was deleted "
-                f"by keep_checkpoints before the state was saved; continuing from {newest.name}"
-            )
-        else:
-            manager._checkpoint_results = []
-            trial["storage"].current_checkpoint_index = -1
-            repaired.append(
-                f"{trial_dir.name}: no checkpoint of a logged iteration is left; the trial starts again from iteration 1"
-            )
+        lines.append(line)
         entry[0] = json.dumps(trial, indent=2, cls=TuneFunctionEncoder)
         entry[1] = json.dumps(meta, indent=2, cls=TuneFunctionEncoder)
-    if repaired:
-        _rewrite_state(state_file, data)
-    return repaired
-
-
-def _rewrite_state(state_file: Path, data: dict[str, Any]) -> None:
-    """Write Tune's experiment state atomically, keeping the first original beside it (``.bak``)."""
-    from ray.tune.utils.serialization import TuneFunctionEncoder
-
-    backup = state_file.with_name(state_file.name + ".bak")
-    if not backup.exists():
-        backup.write_bytes(state_file.read_bytes())
-    tmp = state_file.with_name(state_file.name + ".tmp")
-    tmp.write_text(json.dumps(data, cls=TuneFunctionEncoder))
-    os.replace(tmp, state_file)
+    if lines:
+        backup = state_file.with_name(state_file.name + ".bak")
+        if not backup.exists():
+            backup.write_bytes(state_file.read_bytes())
+        tmp = state_file.with_name(state_file.name + ".tmp")
+        tmp.write_text(json.dumps(data, cls=TuneFunctionEncoder))
+        os.replace(tmp, state_file)
+    return lines
 
 
 def finish_trials_at_their_stop(exp_dir: Path) -> list[str]:
@@ -219,36 +228,24 @@ def finish_trials_at_their_stop(exp_dir: Path) -> list[str]:
 
     Returns one line per finished trial.
     """
-    from ray.tune.execution.experiment_state import _find_newest_experiment_checkpoint
-    from ray.tune.utils.serialization import TuneFunctionDecoder, TuneFunctionEncoder
+    return _edit_saved_trials(exp_dir, _finish_trial)
 
-    state_path = _find_newest_experiment_checkpoint(str(exp_dir))
-    if state_path is None:
-        return []
-    state_file = Path(state_path)
-    data = json.loads(state_file.read_text())
-    finished: list[str] = []
-    for entry in data.get("trial_data", []):
-        trial = json.loads(entry[0], cls=TuneFunctionDecoder, allow_cloudpickle=True)
-        if trial.get("status") in ("TERMINATED", "ERROR"):
-            continue
-        stop_at = (trial.get("stopping_criterion") or {}).get("training_iteration")
-        meta = json.loads(entry[1], cls=TuneFunctionDecoder, allow_cloudpickle=True)
-        latest = getattr(meta.get("checkpoint_manager"), "latest_checkpoint_result", None)
-        if stop_at is None or latest is None:
-            continue
-        reached = int(latest.metrics.get("training_iteration", 0))
-        if reached < stop_at or not Path(latest.checkpoint.path).exists():
-            continue
-        trial["status"] = "TERMINATED"
-        if int((meta.get("last_result") or {}).get("training_iteration", 0)) < reached:
-            meta["last_result"] = dict(latest.metrics)
-        finished.append(
-            f"{Path(latest.checkpoint.path).parent.name}: saved as unfinished, but its checkpoint "
-            f"{Path(latest.checkpoint.path).name} is of its last iteration ({reached}); it stays finished"
-        )
-        entry[0] = json.dumps(trial, indent=2, cls=TuneFunctionEncoder)
-        entry[1] = json.dumps(meta, indent=2, cls=TuneFunctionEncoder)
-    if finished:
-        _rewrite_state(state_file, data)
-    return finished
+
+def _finish_trial(trial: dict[str, Any], meta: dict[str, Any]) -> str | None:
+    """:func:`finish_trials_at_their_stop` for one trial of the saved state (edited in place); its line, or None."""
+    if trial.get("status") in ("TERMINATED", "ERROR"):
+        return None
+    stop_at = (trial.get("stopping_criterion") or {}).get("training_iteration")
+    latest = getattr(meta.get("checkpoint_manager"), "latest_checkpoint_result", None)
+    if stop_at is None or latest is None:
+        return None
+    reached = int(latest.metrics.get("training_iteration", 0))
+    if reached < stop_at or not Path(latest.checkpoint.path).exists():
+        return None
+    trial["status"] = "TERMINATED"
+    if int((meta.get("last_result") or {}).get("training_iteration", 0)) < reached:
+        meta["last_result"] = dict(latest.metrics)
+    return (
+        f"{Path(latest.checkpoint.path).parent.name}: saved as unfinished, but its checkpoint "
+        f"{Path(latest.checkpoint.path).name} is of its last iteration ({reached}); it stays finished"
+    )

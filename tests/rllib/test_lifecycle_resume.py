@@ -17,6 +17,16 @@ pytestmark = pytest.mark.slow
 ITERATIONS = 10  # long enough that an idle machine does not finish a trial inside the kill window
 
 
+def tune(cfg: Path, *args: str) -> subprocess.CompletedProcess:
+    """``coopmarl tune CFG --json [ARGS]`` to the end."""
+    return subprocess.run(
+        [sys.executable, "-m", "rllib_ext", "tune", str(cfg), "--json", *args],
+        capture_output=True,
+        text=True,
+        timeout=400,
+    )
+
+
 def trial_rows(trial_dir: Path) -> list[dict]:
     path = trial_dir / "result.json"
     rows = []
@@ -129,12 +139,7 @@ def test_sigkilled_sweep_resumes_without_rerunning_finished_trials(tmp_path):
         assert int(ckpt.name.rpartition("_")[2]) >= 1, (name, ckpt)
         shutil.rmtree(ckpt)  # what keep_checkpoints does when a newer one is registered before the state save
 
-    out = subprocess.run(
-        [sys.executable, "-m", "rllib_ext", "tune", str(cfg), "--resume", "--json"],
-        capture_output=True,
-        text=True,
-        timeout=400,
-    )
+    out = tune(cfg, "--resume")
     assert out.returncode == 0, out.stderr[-3000:]
     for name, ckpt in interrupted.items():
         assert f"{name}: its saved checkpoint {ckpt.name} was deleted" in out.stderr, out.stderr[-3000:]
@@ -176,9 +181,7 @@ def test_a_trial_saved_as_running_after_its_last_checkpoint_is_not_trained_again
     }
     cfg = tmp_path / "done.yaml"
     cfg.write_text(yaml.safe_dump(raw))
-    first = subprocess.run(
-        [sys.executable, "-m", "rllib_ext", "tune", str(cfg), "--json"], capture_output=True, text=True, timeout=300
-    )
+    first = tune(cfg)
     assert first.returncode == 0, first.stderr[-3000:]
     exp_dir = tmp_path / "results" / "done"
     (trial_dir,) = (p.parent for p in exp_dir.glob("*/params.json"))
@@ -192,12 +195,7 @@ def test_a_trial_saved_as_running_after_its_last_checkpoint_is_not_trained_again
     entry[0] = json.dumps(trial, indent=2, cls=TuneFunctionEncoder)
     state_file.write_text(json.dumps(data, cls=TuneFunctionEncoder))
 
-    out = subprocess.run(
-        [sys.executable, "-m", "rllib_ext", "tune", str(cfg), "--resume", "--json"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    out = tune(cfg, "--resume")
     assert out.returncode == 0, out.stderr[-3000:]
     assert (trial_dir / "result.json").read_bytes() == before  # no third iteration, no row rewritten
     assert f"{trial_dir.name}: saved as unfinished" in out.stderr, out.stderr[-3000:]
