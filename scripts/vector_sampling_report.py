@@ -203,13 +203,17 @@ def tables() -> str:
     return "\n".join(out).rstrip() + "\n"
 
 
-def _run_header(path: Path, d: dict) -> str:
-    """The line above a benchmark run's table: file, command, load, and the code it ran where recorded."""
+def _run_table(path: Path, d: dict, columns: list[str]) -> list[str]:
+    """A benchmark run's table up to its rows: the line naming file, command, load (and the code it ran where
+    recorded), then the column header."""
     code = f"; code: {d['code']}" if d.get("code") else ""
-    return (
+    return [
         f"**{path.name}** (`{d['command']}`; load average {d['load_at_start']:.2f} at the start, "
-        f"{d['load_at_end']:.2f} at the end){code}"
-    )
+        f"{d['load_at_end']:.2f} at the end){code}",
+        "",
+        "| " + " | ".join(columns) + " |",
+        "|" + "---|" * len(columns),
+    ]
 
 
 def _warehouse_tables() -> list[str]:
@@ -217,12 +221,7 @@ def _warehouse_tables() -> list[str]:
     for path in sorted(DATA.glob("warehouse_run*.json")):
         d = json.loads(path.read_text())
         rows = d["rows"]
-        out += [
-            _run_header(path, d),
-            "",
-            "| row | warehouse steps / s | env steps / s | s per training iteration |",
-            "|---|---|---|---|",
-        ]
+        out += _run_table(path, d, ["row", "warehouse steps / s", "env steps / s", "s per training iteration"])
         for key, row in rows.items():
             env = row.get("env_steps_per_s")
             per_it = row.get("seconds_per_iteration")
@@ -233,12 +232,8 @@ def _warehouse_tables() -> list[str]:
         out += ["", "| ratio | value |", "|---|---|"] + [f"| {k} | {v:.2f}x |" for k, v in d["ratios"].items()] + [""]
     for path in sorted(DATA.glob("minibatches_run*.json")):
         d = json.loads(path.read_text())
-        out += [
-            _run_header(path, d),
-            "",
-            "| config | rows per module | minibatch, epochs | minibatches | RLlib s per pass | ours s per pass | RLlib / ours |",
-            "|---|---|---|---|---|---|---|",
-        ]
+        columns = ["config", "rows per module", "minibatch, epochs", "minibatches", "RLlib s per pass"]
+        out += _run_table(path, d, [*columns, "ours s per pass", "RLlib / ours"])
         for r in d["rows"]:
             rows = ", ".join(f"{k} {v}" for k, v in r["module_rows"].items())
             cfg = r["config"] + "".join(f" {o}" for o in r["overrides"])
@@ -249,12 +244,8 @@ def _warehouse_tables() -> list[str]:
         out.append("")
     for path in sorted(DATA.glob("remote_*_run*.json")):
         d = json.loads(path.read_text())
-        out += [
-            _run_header(path, d),
-            "",
-            "| remote runners | env steps / s | s per iteration | sampling (s) | learner update (s) | weight sync (s) |",
-            "|---|---|---|---|---|---|",
-        ]
+        columns = ["remote runners", "env steps / s", "s per iteration", "sampling (s)", "learner update (s)"]
+        out += _run_table(path, d, [*columns, "weight sync (s)"])
         for r in d["rows"]:
             t = r["timers_s"]
             out.append(
