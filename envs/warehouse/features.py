@@ -285,14 +285,69 @@ class WarehouseFeatures:
             out.update(zip(pickers.tolist(), feats))
         return out
 
+    def action_features_pairs(self, c: dict[str, np.ndarray], workers: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """``[n, ACTION_FEATURES]``: :meth:`action_features` of worker ``workers[k]`` at target ``targets[k]``.
+
+        The same numbers as the dense builders at those entries (tested for
+        equality), computed only for the pairs asked for: the legal targets of
+        the deciding workers, a few dozen against ``A`` = 1,372 per worker at
+        the thesis preset. Every ``targets[k]`` must be below that worker's
+        ``max_target``.
+        """
+        core = self.core
+        V, scale = core.V, self.dist_scale
+        workers = np.asarray(workers, dtype=np.int64)
+        targets = np.asarray(targets, dtype=np.int64)
+        out = np.zeros((workers.size, ACTION_FEATURES), dtype=np.float32)
+        if not workers.size:
+            return out
+        tgt = np.where(core.target >= 0, core.target, c["cur"])
+        d_me = core.dist[core.node[workers], targets].astype(np.float32) / scale
+        here = (c["cur"][workers] == targets).astype(np.float32)
+        agv = workers < V
+        if agv.any():
+            w, a = workers[agv], targets[agv]
+            open_ = (core.open_lines()[w] == a[:, None]).any(axis=1).astype(np.float32)
+            station = (np.isin(a, self.core.layout.stations) & (c["complete"][w] != 0)).astype(np.float32)
+            picker_eta = core.dist[np.ix_(core.node[V:], a)].min(axis=0).astype(np.float32) / scale
+            pickers_there = (tgt[V:][None, :] == a[:, None]).sum(axis=1).astype(np.float32)
+            h = here[agv]
+            out[agv] = np.stack(
+                [
+                    d_me[agv],
+                    h * open_,
+                    h * (1.0 - open_),
+                    open_,
+                    station,
+                    picker_eta,
+                    pickers_there,
+                    open_ * picker_eta,
+                ],
+                axis=1,
+            )
+        picker = ~agv
+        if picker.any():
+            w, a = workers[picker], targets[picker]
+            waiting, heading, eta = self._requests(tgt, core.n_items)
+            wa, he, et = waiting[a], heading[a], eta[a]
+            requested = ((wa + he) > 0).astype(np.float32)
+            d = d_me[picker]
+            meet = np.where(requested > 0, np.minimum(np.maximum(d, et), 1.0), 1.0).astype(np.float32)
+            others = (tgt[V:][None, :] == a[:, None]).sum(axis=1) - (tgt[w] == a)
+            h = here[picker]
+            out[picker] = np.stack([d, h, h * (wa > 0), wa, he, meet, others.astype(np.float32), requested], axis=1)
+        return out
+
     def sector_counts(self, legal: np.ndarray) -> np.ndarray:
         """``[S]`` legal targets per sector (``legal`` a bool mask over a worker's targets)."""
         return np.bincount(self.sector[: legal.size][legal], minlength=self.S)
 
     def sector_features_many(
-        self, feats: dict[int, np.ndarray], masks: list[np.ndarray], which: np.ndarray
+        self, feats: dict[int, np.ndarray], masks: list[np.ndarray], which: np.ndarray, compact: bool = False
     ) -> dict[int, np.ndarray]:
-        """:meth:`sector_features` of every worker in ``which``, from :meth:`action_features_many`'s output.
+        """:meth:`sector_features` of every worker in ``which``, from :meth:`action_features_many`'s output
+        (or, with ``compact``, from per-worker rows at its legal targets only, in ``flatnonzero(masks[i])``
+        order: :meth:`action_features_pairs`).
 
         Only the legal targets are read (a handful per worker): every
         (worker, legal target) pair is keyed by (worker, sector), sorted, and
@@ -311,7 +366,7 @@ class WarehouseFeatures:
             rows.append(np.full(t.size, r, dtype=np.int64))
             targets.append(t)
         row, tgt = np.concatenate(rows), np.concatenate(targets)
-        vals = np.concatenate([feats[i][t] for i, t in zip(idx, targets)])  # [pairs, k]
+        vals = np.concatenate([feats[i] if compact else feats[i][t] for i, t in zip(idx, targets)])  # [pairs, k]
         key = row * S + self.sector[tgt]
         order = np.argsort(key, kind="stable")
         key, vals = key[order], vals[order]

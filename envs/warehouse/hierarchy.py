@@ -37,7 +37,13 @@ Observations           ``Dict(observations=Box[F], action_mask=Box int8[A],
                        ``action_features``: ``action_features [A, 8]``
                        (workers) and ``sector_features [S, 18]`` (managers);
                        with ``smdp_discount``: ``elapsed [1]``, the warehouse
-                       steps since the agent's previous observation
+                       steps since the agent's previous observation. With
+                       ``target_layout: legal`` a worker's entries are over
+                       ``L`` slots instead of ``A`` targets (``targets [L]``
+                       int64 location ids, ``action_mask [L]`` = slot holds a
+                       legal target, ``distance [L]``, ``action_features [L,
+                       8]``; padding is 0) and its action is a slot index,
+                       ``Discrete(L)``; a padding slot raises ``ValueError``
 Rewards                worker: its own eq. 4.3-4.4 rewards (+ ``reward_offset``
                        per warehouse step), summed over the warehouse steps
                        of the env step; given to every worker at every env
@@ -127,9 +133,19 @@ class HierarchyConfig:
     """Add per-target ``action_features`` to worker and ``sector_features`` to manager observations."""
     reward_offset: float = 0.0
     """Added to every worker's reward in every warehouse step (0 = thesis eq. 4.3-4.4)."""
+    target_layout: Literal["dense", "legal"] = "dense"
+    """How a worker's targets are laid out. ``dense``: one entry per location (``action_mask``,
+    ``distance``, ``action_features`` over all ``A`` targets; the action is a location id).
+    ``legal``: one slot per legal target, ``L`` slots (``L`` = max(order lines, packing stations)
+    + 1 for AGVs, 2 x AGVs + 1 for pickers, capped at ``A``): ``targets`` holds the location ids in
+    increasing order, padded slots have ``action_mask`` 0, and the action is a slot index. The
+    same decision process, ~40x smaller worker observations at the thesis preset."""
 
     def __post_init__(self) -> None:
         require(self.hierarchy in ("hsnac", "snac"), "hierarchy", self.hierarchy, "is not 'hsnac' or 'snac'")
+        require(
+            self.target_layout in ("dense", "legal"), "target_layout", self.target_layout, "is not 'dense' or 'legal'"
+        )
         require(
             self.manager_reward in ("sum", "worker"), "manager_reward", self.manager_reward, "is not 'sum' or 'worker'"
         )
@@ -172,20 +188,38 @@ class WarehouseHierarchy:
         """Indices of the workers whose decision is under way (their heads or they are in the obs dict)."""
         self.phase = "manager"
         self._cache: dict[str, Any] | None = None
+        self._slot_targets: dict[int, np.ndarray] = {}
+        """``target_layout: legal``: per worker in the last observation dict, its slots' location ids."""
         self.warehouse_steps = 0
         self.fallbacks = 0
         self.total_warehouse_steps = 0
         """Warehouse steps simulated by this env since it was built (throughput accounting)."""
+
+    @property
+    def legal_layout(self) -> bool:
+        return self.config.target_layout == "legal"
+
+    def num_slots(self, i: int) -> int:
+        """Worker ``i``'s action count: its targets ``A`` (dense), or the most legal targets it can have (legal)."""
+        core = self.core
+        A = int(core.max_target[i])
+        if not self.legal_layout:
+            return A
+        bound = max(core.M, int(core.layout.stations.size)) + 1 if core.is_agv[i] else 2 * core.V + 1
+        return min(bound, A)
 
     def _build_spaces(self) -> tuple[dict[str, spaces.Dict], dict[str, spaces.Discrete]]:
         core, f, cfg = self.core, self.features, self.config
         obs_spaces: dict[str, spaces.Dict] = {}
         act_spaces: dict[str, spaces.Discrete] = {}
         for i, w in enumerate(self.workers):
-            n = int(core.max_target[i])
+            A = int(core.max_target[i])
+            n = self.num_slots(i)
             dim = f.agv_dim if core.is_agv[i] else f.picker_dim
-            parts = {
-                "observations": spaces.Box(-1.0, 2.0, (dim,), np.float32),
+            parts = {"observations": spaces.Box(-1.0, 2.0, (dim,), np.float32)}
+            if self.legal_layout:
+                parts["targets"] = spaces.Box(0, A - 1, (n,), np.int64)
+            parts |= {
                 "action_mask": spaces.Box(0, 1, (n,), np.int8),
                 "distance": spaces.Box(0.0, 1.0, (n,), np.float32),
             }
@@ -290,7 +324,17 @@ class WarehouseHierarchy:
     def _worker_step(self, action_dict):
         core = self.core
         targets = np.full(core.W, -1, dtype=np.int64)
-        targets[self.pending] = self._chosen(action_dict, self.workers)
+        chosen = self._chosen(action_dict, self.workers)
+        if self.legal_layout:  # slot -> location id
+            for k, (i, a) in enumerate(zip(self.pending.tolist(), chosen)):
+                slots = self._slot_targets[i]
+                if a >= slots.size:
+                    raise ValueError(
+                        f"{self.workers[i]}: action {a} is a padding slot (this observation has "
+                        f"{slots.size} legal targets, slots 0..{slots.size - 1})"
+                    )
+                chosen[k] = int(slots[a])
+        targets[self.pending] = chosen
         offset = self.config.reward_offset
         rewards = core.step(targets).astype(np.float64) + offset
         self.warehouse_steps += 1
@@ -346,7 +390,13 @@ class WarehouseHierarchy:
             point = self._cache = {"key": key, "c": f.common(), "masks": self.legal_masks(), "feats": {}}
         if self.config.action_features:
             missing = [i for i in np.asarray(which).tolist() if i not in point["feats"]]
-            if missing:
+            if missing and self.legal_layout:  # rows at each worker's legal targets only
+                legal = [np.flatnonzero(point["masks"][i]) for i in missing]
+                rows = self.features.action_features_pairs(
+                    point["c"], np.repeat(missing, [t.size for t in legal]), np.concatenate(legal)
+                )
+                point["feats"].update(zip(missing, np.split(rows, np.cumsum([t.size for t in legal])[:-1])))
+            elif missing:
                 point["feats"].update(self.features.action_features_many(point["c"], np.asarray(missing)))
         return point
 
@@ -359,7 +409,7 @@ class WarehouseHierarchy:
         deciding[self.pending] = True
         g = f.global_obs(c, deciding)
         if self.config.action_features:
-            sector_feats = f.sector_features_many(point["feats"], masks, which)
+            sector_feats = f.sector_features_many(point["feats"], masks, which, compact=self.legal_layout)
         out = {}
         for i in which:
             onehot = np.zeros(self.core.W, dtype=np.float32)
@@ -390,15 +440,44 @@ class WarehouseHierarchy:
                     mask, fallback = legal, True
                     self.fallbacks += int(count)
             name = self.workers[i]
-            obs[name] = {
-                "observations": f.worker_obs(c, int(i), sector),
-                "action_mask": mask.astype(np.int8),
-                "distance": f.distances(int(i)),
-            }
-            if self.config.action_features:
-                obs[name]["action_features"] = point["feats"][int(i)]  # a row of this point's own array
+            if self.legal_layout:
+                obs[name] = self._slot_obs(point, int(i), sector, legal, mask)
+            else:
+                obs[name] = {
+                    "observations": f.worker_obs(c, int(i), sector),
+                    "action_mask": mask.astype(np.int8),
+                    "distance": f.distances(int(i)),
+                }
+                if self.config.action_features:
+                    obs[name]["action_features"] = point["feats"][int(i)]  # a row of this point's own array
             infos[name] = {"sector": -1 if sector is None else sector, "sector_fallback": fallback}
         return obs, infos
+
+    def _slot_obs(self, point: dict[str, Any], i: int, sector: int | None, legal: np.ndarray, mask: np.ndarray):
+        """``target_layout: legal``: worker ``i``'s observation over slots (its ``mask``'s targets, padded)."""
+        core, f = self.core, self.features
+        n = self.num_slots(i)
+        chosen = np.flatnonzero(mask)
+        k = chosen.size
+        self._slot_targets[i] = chosen
+        targets = np.zeros(n, dtype=np.int64)
+        targets[:k] = chosen
+        valid = np.zeros(n, dtype=np.int8)
+        valid[:k] = 1
+        distance = np.zeros(n, dtype=np.float32)
+        distance[:k] = core.dist[core.node[i], chosen] / f.dist_scale
+        out = {
+            "observations": f.worker_obs(point["c"], i, sector),
+            "targets": targets,
+            "action_mask": valid,
+            "distance": distance,
+        }
+        if self.config.action_features:
+            feats = np.zeros((n, ACTION_FEATURES), dtype=np.float32)
+            rows = point["feats"][i]  # at flatnonzero(legal); the mask is a subset of it
+            feats[:k] = rows if k == rows.shape[0] else rows[np.searchsorted(np.flatnonzero(legal), chosen)]
+            out["action_features"] = feats
+        return out
 
 
 def split_config(config: dict[str, Any]) -> tuple[WarehouseConfig, HierarchyConfig]:

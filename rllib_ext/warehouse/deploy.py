@@ -90,6 +90,8 @@ def check_env_matches(meta: dict[str, Any], view: WarehouseHierarchy, env_config
         want = spec["observation_space"]["spaces"]
         space = view.observation_spaces[agent]
         shapes_differ = any(list(space[k].shape) != want[k]["shape"] for k in spec["inputs"])
+        if "targets" in spec["inputs"]:  # slots name location ids: their range is part of the layout
+            shapes_differ |= float(np.max(getattr(space["targets"], "high", -1))) != want["targets"]["high"]
         if shapes_differ or int(view.action_spaces[agent].n) != int(spec["action_space"]["n"]):
             for f in fields(WarehouseConfig):
                 if getattr(env_config, f.name) != getattr(exported, f.name):

@@ -8,11 +8,12 @@ listed in ``policy.json`` (``modules.<id>.inputs``):
 
 * workers (``agv``, ``picker``): ``observations [B, F]``, ``action_mask [B, A]``
   (int8), ``distance [B, A]``, and ``action_features [B, A, 8]`` when the
-  policy was trained with them;
+  policy was trained with them; with ``target_layout: legal`` these are over ``L`` slots and
+  ``targets [B, L]`` (int64 location ids) comes right after ``observations``;
 * ``manager``: ``observations [B, G]``, ``worker [B, W]`` (one-hot: which
   worker's head), ``action_mask [B, S]`` (int8), and ``sector_features [B, S, 18]``.
 
-The output is ``logits [B, A]`` with masked actions at ``finfo(float32).min``;
+The output is ``logits [B, A]`` (``[B, L]``: one per slot) with masked actions at ``finfo(float32).min``;
 the greedy action is their argmax. ``elapsed`` (SMDP discounting) is read
 only by the learner and is not an input. :mod:`rllib_ext.warehouse.deploy`
 runs the artefact in :class:`envs.warehouse.hierarchy.WarehouseHierarchy`,
@@ -43,7 +44,7 @@ from rllib_ext.warehouse.config import hierarchy_config, model_section
 from rllib_ext.warehouse.weights import architecture
 
 #: Observation entries an actor may read, in the order of the flat program's inputs.
-ACTOR_INPUTS = ("observations", "worker", "action_mask", "distance", "action_features", "sector_features")
+ACTOR_INPUTS = ("observations", "targets", "worker", "action_mask", "distance", "action_features", "sector_features")
 
 
 class FlatActor(nn.Module):

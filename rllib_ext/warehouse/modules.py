@@ -26,6 +26,10 @@ finite. The env guarantees at least one legal action (see the fallback in
 
 Shapes: ``observations [B, F]``, ``action_mask [B, A]``, ``distance [B, A]``
 (worker) or ``worker [B, W]`` (manager) -> logits ``[B, A]``, values ``[B]``.
+With ``target_layout: legal`` a worker's entries are over ``L`` slots and
+``targets [B, L]`` names each slot's location id: ``pi(o)_a`` is then
+``W_pi[targets] . h + b_pi[targets]`` (the same ``Linear(hidden, A)`` gathered
+per slot), so logits ``[B, L]`` hold the dense logits of the slots' targets.
 """
 
 from __future__ import annotations
@@ -55,7 +59,12 @@ class WorkerActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
         obs_dim = int(self.observation_space["observations"].shape[0])
         hidden = list(cfg.worker_hidden)
         self.actor_encoder = mlp([obs_dim] + hidden)
-        self.pi = nn.Linear(hidden[-1], self.action_space.n)
+        #: ``target_layout: legal``: the observation's ``targets`` name each slot's location id
+        self.slotted = "targets" in self.observation_space.spaces
+        num_targets = (
+            int(self.observation_space["targets"].high.max()) + 1 if self.slotted else int(self.action_space.n)
+        )
+        self.pi = nn.Linear(hidden[-1], num_targets)
         self.use_distance_bias = cfg.distance_bias
         if self.use_distance_bias:
             self.distance_weight = nn.Parameter(torch.tensor(float(cfg.distance_bias_init)))
@@ -80,13 +89,18 @@ class WorkerActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
         dense pass (to float rounding; tested). The training and exploration
         passes use it; ``_forward`` (inference, the exported artefact) stays dense.
         """
-        x = self.pi(self.actor_encoder(obs["observations"]))
+        h = self.actor_encoder(obs["observations"])
+        if self.slotted:  # the policy head's rows of each slot's target: [B, L]
+            idx = obs["targets"].long()
+            x = torch.einsum("blh,bh->bl", self.pi.weight[idx], h) + self.pi.bias[idx]
+        else:
+            x = self.pi(h)
         if self.use_distance_bias:
             d = obs["distance"]
             x = x + self.distance_weight * d + self.wait_weight * (d == 0).to(x.dtype)
         if self.use_action_features:
             features = obs["action_features"]
-            if legal_only:
+            if legal_only and not self.slotted:
                 legal = obs["action_mask"] > 0
                 scores = x.new_zeros(x.shape)
                 scores[legal] = self.action_scorer(features[legal]).squeeze(-1)

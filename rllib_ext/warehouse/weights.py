@@ -31,7 +31,10 @@ The architecture, one JSON object per module (every key required, an unknown key
     manager: {kind, obs_dim, hidden, num_workers, num_sectors, sector_features, action_scorer_hidden}
 
 ``action_features`` / ``sector_features``: the per-target feature count ``K`` the scorer reads, or ``null``
-(no scorer; then ``action_scorer_hidden`` is ``null`` too).
+(no scorer; then ``action_scorer_hidden`` is ``null`` too). A worker trained with ``target_layout: legal``
+has one more key, ``num_slots`` (``L``): its entries are over ``L`` slots, a ``targets [B, L]`` entry names
+each slot's location id (``< num_actions``), and ``pi``'s row of that id scores the slot (artefacts written
+before the key existed are dense).
 
 Shapes: worker ``observations [B, F]``, ``action_mask [B, A]``, ``distance [B, A]``, ``action_features
 [B, A, K]``; manager ``observations [B, G]``, ``worker [B, W]`` (one-hot), ``action_mask [B, S]``,
@@ -75,7 +78,7 @@ FIELDS = {
         "distance_bias",
         "action_features",
         "action_scorer_hidden",
-    ),
+    ),  # + "num_slots" (OPTIONAL)
     MANAGER_KIND: (
         "kind",
         "obs_dim",
@@ -86,6 +89,10 @@ FIELDS = {
         "action_scorer_hidden",
     ),
 }
+
+
+#: Keys a kind's architecture may leave out (written only where they are not the default).
+OPTIONAL = {WORKER_KIND: ("num_slots",), MANAGER_KIND: ()}
 
 
 def kind_of(module_id: str) -> str:
@@ -130,6 +137,8 @@ def architecture(actor: nn.Module, module_id: str) -> dict[str, Any]:
             "action_features": features,
             "action_scorer_hidden": width,
         }
+        if actor.slotted:
+            arch["num_slots"] = int(actor.action_space.n)
     with torch.device("meta"):
         rebuilt = build_network(arch, module_id, "architecture")
     check_rebuilt(actor, rebuilt, f"{module_id} network")
@@ -142,9 +151,10 @@ def _check_keys(arch: Any, kind: str, where: str) -> None:
         raise ConfigError(f"{where}: expected a mapping, got {type(arch).__name__}")
     if arch.get("kind") != kind:
         raise ConfigError(f"{where}.kind: {arch.get('kind')!r} is not {kind!r}")
-    unknown = sorted(set(arch) - set(FIELDS[kind]))
+    unknown = sorted(set(arch) - set(FIELDS[kind]) - set(OPTIONAL[kind]))
     if unknown:
-        raise ConfigError(f"{where}.{unknown[0]}: unknown key (a {kind} architecture has {list(FIELDS[kind])})")
+        keys = list(FIELDS[kind]) + list(OPTIONAL[kind])
+        raise ConfigError(f"{where}.{unknown[0]}: unknown key (a {kind} architecture has {keys})")
     missing = [k for k in FIELDS[kind] if k not in arch]
     if missing:
         raise ConfigError(f"{where}.{missing[0]}: missing")
@@ -194,6 +204,12 @@ class WeightsWorker(nn.Module):
             raise ConfigError(f"{where}.distance_bias: expected true or false, got {self.use_distance_bias!r}")
         self.actor_encoder = mlp([obs_dim, *hidden])
         self.pi = nn.Linear(hidden[-1], self.num_actions)
+        self.slotted = "num_slots" in arch
+        #: the entries' length: the targets (dense), or the slots (legal layout)
+        width = ("num_slots", _int(arch, "num_slots", where)) if self.slotted else ("num_actions", self.num_actions)
+        if self.slotted:
+            self.num_actions = width[1]  # the action count the module's action space must have
+            self.num_targets = int(self.pi.out_features)
         if self.use_distance_bias:
             self.distance_weight = nn.Parameter(torch.zeros(()))
             self.wait_weight = nn.Parameter(torch.zeros(()))
@@ -202,26 +218,32 @@ class WeightsWorker(nn.Module):
         if scorer is not None:
             self.action_scorer = scorer
         # observation entry -> its shape, each axis with the architecture field that sets it
-        self.layout: dict[str, list[tuple[str, int]]] = {
-            "observations": [("obs_dim", obs_dim)],
-            "action_mask": [("num_actions", self.num_actions)],
-        }
+        self.layout: dict[str, list[tuple[str, int]]] = {"observations": [("obs_dim", obs_dim)]}
+        if self.slotted:
+            self.layout["targets"] = [width]
+        self.layout["action_mask"] = [width]
         if self.use_distance_bias:
-            self.layout["distance"] = [("num_actions", self.num_actions)]
+            self.layout["distance"] = [width]
         if scorer is not None:
-            self.layout["action_features"] = [
-                ("num_actions", self.num_actions),
-                ("action_features", arch["action_features"]),
-            ]
+            self.layout["action_features"] = [width, ("action_features", arch["action_features"])]
 
     def forward(self, obs: Mapping[str, torch.Tensor]) -> torch.Tensor:
-        x = self.pi(self.actor_encoder(obs["observations"]))
+        h = self.actor_encoder(obs["observations"])
+        if self.slotted:
+            # an id outside the head would index out of range: clamp, and never let such a slot win
+            raw = obs["targets"].long()
+            idx = raw.clamp(0, self.num_targets - 1)
+            x = torch.einsum("blh,bh->bl", self.pi.weight[idx], h) + self.pi.bias[idx]
+            mask = obs["action_mask"] * (raw == idx).to(obs["action_mask"].dtype)
+        else:
+            x = self.pi(h)
+            mask = obs["action_mask"]
         if self.use_distance_bias:
             d = obs["distance"]
             x = x + self.distance_weight * d + self.wait_weight * (d == 0).to(x.dtype)
         if self.use_action_features:
             x = x + self.action_scorer(obs["action_features"]).squeeze(-1)
-        return mask_logits(x, obs["action_mask"])
+        return mask_logits(x, mask)
 
 
 class WeightsManager(nn.Module):
@@ -317,6 +339,13 @@ def check_layout(network: WeightsWorker | WeightsManager, spec: Mapping[str, Any
                     f"{where}.weights.architecture.{field}: {value}, but the module's observation {name!r} "
                     f"has shape {list(shapes[name])}"
                 )
+    if isinstance(network, WeightsWorker) and network.slotted:
+        high = spec["observation_space"]["spaces"]["targets"].get("high")
+        if high is None or int(high) + 1 != network.num_targets:
+            raise ConfigError(
+                f"{where}.weights.architecture.num_actions: {network.num_targets}, but the module's 'targets' "
+                f"name location ids up to {high}"
+            )
     if network.num_actions != n:
         field = "num_sectors" if isinstance(network, WeightsManager) else "num_actions"
         raise ConfigError(

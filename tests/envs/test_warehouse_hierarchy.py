@@ -15,7 +15,7 @@ from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 import envs.warehouse as wh
 from envs.common.config import ConfigError
-from envs.warehouse.hierarchy import HierarchyConfig, WarehouseHierarchy
+from envs.warehouse.hierarchy import MANAGER_PREFIX, HierarchyConfig, WarehouseHierarchy
 
 TINY = dict(
     aisles=2,
@@ -37,14 +37,16 @@ VARIANTS = [
     dict(hierarchy="hsnac"),
     dict(hierarchy="snac"),
     dict(hierarchy="hsnac", smdp_discount=True, action_features=True, mask_manager=False),
+    dict(hierarchy="hsnac", action_features=True, target_layout="legal"),
 ]
+IDS = ["hsnac", "snac", "hsnac-smdp-features-unmasked", "hsnac-legal-slots"]
 
 
 def random_legal(obs, rng):
     return {a: int(rng.choice(np.flatnonzero(o["action_mask"]))) for a, o in obs.items()}
 
 
-@pytest.mark.parametrize("variant", VARIANTS, ids=["hsnac", "snac", "hsnac-smdp-features-unmasked"])
+@pytest.mark.parametrize("variant", VARIANTS, ids=IDS)
 def test_parallel_api(variant):
     parallel_api_test(wh.hierarchy_parallel_env(**TINY, **variant), num_cycles=400)
 
@@ -54,7 +56,7 @@ def test_parallel_seed(variant):
     parallel_seed_test(lambda: wh.hierarchy_parallel_env(**TINY, **variant), num_cycles=100)
 
 
-@pytest.mark.parametrize("variant", VARIANTS, ids=["hsnac", "snac", "hsnac-smdp-features-unmasked"])
+@pytest.mark.parametrize("variant", VARIANTS, ids=IDS)
 def test_parallel_env_agrees_with_the_view_step_for_step(variant):
     """Deciding agents get the view's observation and info; the others a zero placeholder with no legal action."""
     par = wh.hierarchy_parallel_env(**TINY, **variant)
@@ -120,6 +122,7 @@ def test_view_episode_is_a_function_of_the_seed():
         ("reward_offset", float("nan"), "reward_offset"),
         ("reward_offset", 1e4, "reward_offset"),
         ("mask_manager", 1, "mask_manager"),
+        ("target_layout", "sparse", "target_layout"),
     ],
 )
 def test_hierarchy_config_rejects_bad_values_naming_the_field(field, value, match):
@@ -152,6 +155,81 @@ def test_bad_actions_raise_value_errors_naming_the_agent():
         view.step(good | {"nobody": 0})
     obs, *_ = view.step(good)  # the failed calls changed nothing: the same heads still decide
     assert obs and all(a.startswith("agv") or a.startswith("picker") for a in obs)
+
+
+@pytest.mark.parametrize(
+    "preset, variant",
+    [
+        (wh.SMALL, dict(hierarchy="hsnac", action_features=True)),
+        (wh.SMALL, dict(hierarchy="snac", action_features=True, smdp_discount=True)),
+        (TINY, dict(hierarchy="hsnac", action_features=True, mask_manager=False)),  # with sector fallbacks
+        (TINY, dict(hierarchy="snac")),
+    ],
+    ids=["small-hsnac", "small-snac-smdp", "tiny-hsnac-unmasked", "tiny-snac-no-features"],
+)
+def test_legal_layout_is_the_dense_process_over_slots(preset, variant):
+    """``target_layout: legal`` shows each worker its legal targets in increasing order, padded, with the dense
+    entries of those targets; a slot chosen there is that target chosen in the dense view: the same episodes."""
+    config = wh.WarehouseConfig(**preset, enforce_masks=True)
+    dense = WarehouseHierarchy(config, HierarchyConfig(**variant))
+    legal = WarehouseHierarchy(config, HierarchyConfig(**variant, target_layout="legal"))
+    for w in dense.workers:
+        n = int(legal.action_spaces[w].n)
+        assert n < dense.action_spaces[w].n and legal.observation_spaces[w]["targets"].shape == (n,)
+    rng = np.random.default_rng(7)
+    obs_d, _ = dense.reset(seed=2)
+    obs_l, _ = legal.reset(seed=2)
+    episodes = slots = 0
+    fallbacks = 0
+    for _ in range(1500):
+        assert obs_d.keys() == obs_l.keys()
+        act_d, act_l = {}, {}
+        for agent, o in obs_d.items():
+            got = obs_l[agent]
+            assert legal.observation_spaces[agent].contains(got), agent
+            if agent.startswith(MANAGER_PREFIX):
+                assert all(np.array_equal(o[k], got[k]) for k in o) and o.keys() == got.keys()
+                act_d[agent] = act_l[agent] = int(rng.choice(np.flatnonzero(o["action_mask"])))
+                continue
+            targets = np.flatnonzero(o["action_mask"])
+            k = targets.size
+            assert np.array_equal(got["targets"][:k], targets) and not got["targets"][k:].any()
+            assert got["action_mask"][:k].all() and not got["action_mask"][k:].any()
+            assert np.array_equal(got["observations"], o["observations"])
+            assert np.array_equal(got["distance"][:k], o["distance"][targets])
+            if "action_features" in o:
+                assert np.array_equal(got["action_features"][:k], o["action_features"][targets])
+                assert not got["action_features"][k:].any()
+            slot = int(rng.integers(k))
+            act_l[agent], act_d[agent] = slot, int(targets[slot])
+            slots += 1
+        step_d, step_l = dense.step(act_d), legal.step(act_l)
+        obs_d, obs_l = step_d[0], step_l[0]
+        assert step_d[1:] == step_l[1:]  # rewards, done flags and infos
+        if step_d[2]["__all__"] or step_d[3]["__all__"]:
+            assert dense.core.metrics() == legal.core.metrics()
+            fallbacks += legal.fallbacks
+            episodes += 1
+            obs_d, _ = dense.reset()
+            obs_l, _ = legal.reset()
+    assert episodes >= 1 and slots > 200
+    if variant.get("mask_manager") is False:
+        assert fallbacks > 0  # the fallback branch (the whole legal mask) was taken
+
+
+def test_a_padding_slot_raises_naming_the_worker_and_changes_nothing():
+    view = WarehouseHierarchy(wh.WarehouseConfig(**wh.SMALL), HierarchyConfig(hierarchy="snac", target_layout="legal"))
+    obs, _ = view.reset(seed=0)
+    first = sorted(obs)[0]
+    good = {a: 0 for a in obs}
+    padding = int(obs[first]["action_mask"].sum())
+    assert padding < view.action_spaces[first].n
+    t = view.core.t
+    with pytest.raises(ValueError, match=f"{first}: action {padding} is a padding slot"):
+        view.step(good | {first: padding})
+    assert view.core.t == t
+    obs2, *_ = view.step(good)
+    assert view.core.t > t and obs2
 
 
 def test_view_imports_neither_ray_nor_torch():

@@ -422,3 +422,68 @@ def test_legal_only_scorer_of_the_training_pass_equals_the_dense_pass_and_its_gr
             torch.testing.assert_close(grads[1][name], grads[0][name], rtol=1e-4, atol=1e-6, msg=name)
         explored = module.forward_exploration({Columns.OBS: batch})[Columns.ACTION_DIST_INPUTS]
         torch.testing.assert_close(explored, sparse)
+
+
+@pytest.mark.parametrize("hierarchy", ["hsnac", "snac"])
+def test_legal_slot_layout_gives_every_legal_target_the_dense_probability_and_gradient(hierarchy):
+    """``target_layout: legal``: the worker modules hold the dense modules' parameters (the same names and shapes,
+    so one state dict loads into both), and on the same decisions their slot logits, log-probabilities and the
+    gradients of a policy loss are the dense ones at the slots' targets."""
+    dense_env = make_env(hierarchy, action_features=True, distance_bias=True)
+    legal_env = make_env(hierarchy, action_features=True, distance_bias=True, target_layout="legal")
+    dense, legal = build_modules(dense_env), build_modules(legal_env, seed=1)
+    rng = np.random.default_rng(0)
+    with torch.no_grad():  # non-zero distance and wait weights, so that the bias terms count
+        for m in dense.values():
+            for name in ("distance_weight", "wait_weight"):
+                if hasattr(m, name):
+                    getattr(m, name).fill_(float(rng.normal()))
+    rows = {"agv": ([], []), "picker": ([], [])}
+    obs_d, _ = dense_env.reset(seed=4)
+    obs_l, _ = legal_env.reset(seed=4)
+    for _ in range(40):
+        act_d, act_l = {}, {}
+        for agent, o in obs_d.items():
+            if module_of(agent) == "manager":
+                act_d[agent] = act_l[agent] = int(rng.choice(np.flatnonzero(o["action_mask"])))
+                continue
+            rows[module_of(agent)][0].append(o)
+            rows[module_of(agent)][1].append(obs_l[agent])
+            slot = int(rng.integers(obs_l[agent]["action_mask"].sum()))
+            act_l[agent], act_d[agent] = slot, int(obs_l[agent]["targets"][slot])
+        obs_d, _, term, trunc, _ = dense_env.step(act_d)
+        obs_l, *_ = legal_env.step(act_l)
+        if term["__all__"] or trunc["__all__"]:
+            obs_d, _ = dense_env.reset()
+            obs_l, _ = legal_env.reset()
+    for mid in ("agv", "picker"):
+        d_mod, l_mod = dense[mid], legal[mid]
+        assert {n: p.shape for n, p in d_mod.named_parameters()} == {n: p.shape for n, p in l_mod.named_parameters()}
+        l_mod.load_state_dict(d_mod.state_dict())
+        d_batch, l_batch = to_batch(rows[mid][0]), to_batch(rows[mid][1])
+        valid = l_batch["action_mask"] > 0
+        targets = l_batch["targets"]
+        assert l_batch["action_mask"].shape[1] * 5 < d_batch["action_mask"].shape[1]  # the point of it
+        chosen = torch.from_numpy(np.array([rng.integers(int(v.sum())) for v in valid.numpy()]))
+        outs, grads = [], []
+        for module, batch, actions in (
+            (d_mod, d_batch, targets.gather(1, chosen[:, None])[:, 0]),
+            (l_mod, l_batch, chosen),
+        ):
+            module.zero_grad()
+            logits = module.forward_train({Columns.OBS: batch})[Columns.ACTION_DIST_INPUTS]
+            logp = torch.log_softmax(logits, -1)
+            dist = torch.distributions.Categorical(logits=logits)
+            (-dist.log_prob(actions).mean() - 0.01 * dist.entropy().mean()).backward()
+            outs.append((logits.detach(), logp.detach()))
+            grads.append({n: p.grad.clone() for n, p in module.named_parameters() if p.grad is not None})
+        (d_logits, d_logp), (l_logits, l_logp) = outs
+        at = torch.gather(d_logits, 1, targets)
+        torch.testing.assert_close(l_logits[valid], at[valid], rtol=1e-5, atol=1e-5)
+        torch.testing.assert_close(l_logp[valid], torch.gather(d_logp, 1, targets)[valid], rtol=1e-5, atol=1e-5)
+        assert (torch.softmax(l_logits, -1)[~valid] == 0).all()
+        inference = l_mod.forward_inference({Columns.OBS: l_batch})[Columns.ACTION_DIST_INPUTS]
+        assert torch.equal(inference.argmax(-1), l_logits.argmax(-1))
+        assert set(grads[0]) == set(grads[1]) and any(n.startswith("action_scorer") for n in grads[0])
+        for name in grads[0]:
+            torch.testing.assert_close(grads[1][name], grads[0][name], rtol=1e-4, atol=1e-6, msg=name)

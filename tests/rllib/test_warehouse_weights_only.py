@@ -52,8 +52,9 @@ TINY = REPO / "tune_configs" / "warehouse" / "hsnac_tiny.yaml"
 RUNS = {
     "hsnac": ["model.action_features=true"],
     "snac": ["model.hierarchy=snac", "model.distance_bias=false", "model.smdp_discount=true"],
+    "legal": ["model.action_features=true", "model.target_layout=legal"],  # HSNAC, workers over slots
 }
-MODULES = {"hsnac": {"manager", "agv", "picker"}, "snac": {"agv", "picker"}}
+MODULES = {"hsnac": {"manager", "agv", "picker"}, "snac": {"agv", "picker"}, "legal": {"manager", "agv", "picker"}}
 
 
 @pytest.fixture(scope="module")
@@ -132,7 +133,7 @@ def real_observations(art: Path, policy: ExportedWarehousePolicy, episodes: int 
                 break
 
 
-@pytest.mark.parametrize("hierarchy", ["hsnac", "snac"])
+@pytest.mark.parametrize("hierarchy", ["hsnac", "snac", "legal"])
 def test_export_writes_every_module_as_plain_tensors_with_its_architecture(artefacts, hierarchy):
     from rllib_ext.deploy import sha256
 
@@ -158,8 +159,14 @@ def test_export_writes_every_module_as_plain_tensors_with_its_architecture(artef
             assert (arch["num_workers"], arch["num_sectors"], arch["sector_features"]) == (3, 2, 18)
             assert arch["num_sectors"] == spec["action_space"]["n"] == spaces["action_mask"]["shape"][0]
         else:
-            assert arch["kind"] == WORKER_KIND and arch["num_actions"] == spec["action_space"]["n"]
-            hsnac = hierarchy == "hsnac"  # trained with the distance bias and the per-target features
+            assert arch["kind"] == WORKER_KIND
+            if hierarchy == "legal":  # slots index the policy head's rows of every target
+                assert arch["num_slots"] == spec["action_space"]["n"] == spaces["targets"]["shape"][0]
+                assert arch["num_actions"] == spaces["targets"]["high"] + 1 > arch["num_slots"]
+                assert spec["inputs"][:2] == ["observations", "targets"]
+            else:
+                assert arch["num_actions"] == spec["action_space"]["n"] and "num_slots" not in arch
+            hsnac = hierarchy != "snac"  # trained with the distance bias and the per-target features
             assert arch["distance_bias"] is hsnac and ("distance_weight" in weights["tensors"]) is hsnac
             assert arch["action_features"] == (8 if hsnac else None)
             assert arch["action_scorer_hidden"] == (32 if hsnac else None)
@@ -168,7 +175,7 @@ def test_export_writes_every_module_as_plain_tensors_with_its_architecture(artef
         assert "elapsed" in meta["modules"]["agv"]["observation_space"]["spaces"]  # SMDP: present, not read
 
 
-@pytest.mark.parametrize("hierarchy", ["hsnac", "snac"])
+@pytest.mark.parametrize("hierarchy", ["hsnac", "snac", "legal"])
 def test_rebuilt_networks_compute_what_the_programs_compute_on_real_episodes(artefacts, hierarchy):
     art = artefacts[hierarchy]
     threads = torch.get_num_threads()
@@ -199,7 +206,7 @@ def test_rebuilt_networks_compute_what_the_programs_compute_on_real_episodes(art
         torch.set_num_threads(threads)
 
 
-@pytest.mark.parametrize("hierarchy", ["hsnac", "snac"])
+@pytest.mark.parametrize("hierarchy", ["hsnac", "snac", "legal"])
 def test_cli_infer_weights_only_reports_weights_and_the_same_episodes(artefacts, hierarchy):
     """The real ``coopmarl`` command; the weights-only run in a Python where ``import ray``, loading a TorchScript
     program and unpickling fail."""
@@ -218,7 +225,7 @@ def test_cli_infer_weights_only_reports_weights_and_the_same_episodes(artefacts,
     assert (runs["program"]["loaded_from"], runs["weights"]["loaded_from"]) == ("torchscript", "weights")
     assert runs["program"]["metrics"]["picker_pick_rate"]["n"] == 2
     assert runs["weights"]["metrics"] == runs["program"]["metrics"]  # the same episodes: equal numbers, no tolerance
-    assert runs["weights"]["hierarchy"] == hierarchy
+    assert runs["weights"]["hierarchy"] == ("hsnac" if hierarchy == "legal" else hierarchy)
 
 
 def test_weights_only_acts_with_the_files_tensors(artefacts, tmp_path):
@@ -399,3 +406,28 @@ def test_the_program_still_runs_where_only_the_weights_were_edited(artefacts, tm
     assert rc == 2 and "'actor_encoder.2.weight'" in err, err
     rc, stdout, err = cli(capsys, "infer", bad, "--episodes", "1", "--json", "--quiet")
     assert rc == 0 and json.loads(stdout)["loaded_from"] == "torchscript", err
+
+
+#: Edits of the slot layout's architecture (``target_layout: legal``): each is exit 2 naming the field.
+BAD_SLOTS = {
+    "num-slots-not-the-layout": (_arch("picker", "num_slots", 2), ["architecture.num_slots: 2", "'targets'"]),
+    "num-slots-dropped": (_arch("agv", "num_slots", KeyError), ["architecture.num_actions", "'action_mask'"]),
+    "num-slots-not-an-int": (_arch("agv", "num_slots", "7"), [f"{W('agv')}.architecture.num_slots"]),
+    "num-actions-not-the-targets": (
+        lambda meta, out: meta["modules"]["agv"]["weights"]["architecture"].update(
+            num_actions=meta["modules"]["agv"]["weights"]["architecture"]["num_actions"] + 1
+        ),
+        [f"{W('agv')}.architecture.num_actions", "location ids up to"],
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_SLOTS))
+def test_a_bad_slot_architecture_is_exit_2_naming_it(artefacts, tmp_path, capsys, case):
+    edit, needles = BAD_SLOTS[case]
+    bad = edited(artefacts["legal"], tmp_path, edit)
+    rc, stdout, err = cli(capsys, "infer", bad, "--episodes", "1", "--json", "--quiet", "--weights-only")
+    assert rc == 2 and stdout == "", err
+    for needle in needles:
+        assert needle in err, (needle, err)
+    assert "Traceback" not in err, err
