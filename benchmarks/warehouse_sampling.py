@@ -9,7 +9,10 @@ measured one after the other:
 * ``sample/<sampler>_k<K>``: ``EnvRunner.sample`` alone (random-init modules,
   exploration on) with ``K`` env copies in the local runner;
 * ``train/<sampler>_k<K>``: whole ``Algorithm.train()`` iterations (sampling
-  and the config's learner update).
+  and the config's learner update);
+* a row name ending in ``_legal`` (``vector_k8_legal``) runs with
+  ``model.target_layout=legal`` (workers over slots of legal targets), and
+  ``view_random_legal`` is the view row with it.
 
 Every row is in warehouse steps per second (the sub-envs'
 ``total_warehouse_steps``), the sampling rows also in RLlib env steps per
@@ -73,12 +76,21 @@ def main() -> None:
     rows["core_fm"] = {"warehouse_steps_per_s": core_fm_steps_per_s(experiment.env.config, args.seconds)}
     _, warehouse_steps = view_random_steps_per_s(experiment.env.config, experiment.sections["model"], args.seconds)
     rows["view_random"] = {"warehouse_steps_per_s": warehouse_steps}
-    print(json.dumps({k: rows[k] for k in ("core_fm", "view_random")}), flush=True)
+    if any(name.endswith("_legal") for name in args.rows):
+        from dataclasses import replace
+
+        legal = replace(experiment.sections["model"], target_layout="legal")
+        _, warehouse_steps = view_random_steps_per_s(experiment.env.config, legal, args.seconds)
+        rows["view_random_legal"] = {"warehouse_steps_per_s": warehouse_steps}
+    print(json.dumps({k: rows[k] for k in rows if k.startswith(("core_fm", "view_random"))}), flush=True)
 
     for name in args.rows:
-        sampler, k = name.rsplit("_k", 1)
+        base, layout = (
+            (name[: -len("_legal")], ["model.target_layout=legal"]) if name.endswith("_legal") else (name, [])
+        )
+        sampler, k = base.rsplit("_k", 1)
         exp = load_experiment(
-            args.config, [f"training.sampler={sampler}", f"training.num_envs_per_env_runner={int(k)}"]
+            args.config, [f"training.sampler={sampler}", f"training.num_envs_per_env_runner={int(k)}", *layout]
         )
         algo = tr.build_algorithm_config(exp).build_algo()
         try:
@@ -106,7 +118,9 @@ def main() -> None:
         print(json.dumps({key: rows[key] for key in (f"sample/{name}", f"train/{name}")}), flush=True)
 
     ratios = {
-        "view_random/core_fm": rows["view_random"]["warehouse_steps_per_s"] / rows["core_fm"]["warehouse_steps_per_s"]
+        f"{view}/core_fm": rows[view]["warehouse_steps_per_s"] / rows["core_fm"]["warehouse_steps_per_s"]
+        for view in ("view_random", "view_random_legal")
+        if view in rows
     }
     for kind in ("sample", "train"):
         ref = rows.get(f"{kind}/rllib_k1")

@@ -290,7 +290,7 @@ class WarehouseFeatures:
 
         The same numbers as the dense builders at those entries (tested for
         equality), computed only for the pairs asked for: the legal targets of
-        the deciding workers, a few dozen against ``A`` = 1,372 per worker at
+        the deciding workers, a few dozen against ``A`` = 1,276-1,284 per worker at
         the thesis preset. Every ``targets[k]`` must be below that worker's
         ``max_target``.
         """

@@ -139,7 +139,7 @@ class HierarchyConfig:
     ``legal``: one slot per legal target, ``L`` slots (``L`` = max(order lines, packing stations)
     + 1 for AGVs, 2 x AGVs + 1 for pickers, capped at ``A``): ``targets`` holds the location ids in
     increasing order, padded slots have ``action_mask`` 0, and the action is a slot index. The
-    same decision process, ~40x smaller worker observations at the thesis preset."""
+    same decision process; at the thesis preset 33 slots for a picker and 13 for an AGV (1,276 and 1,284 targets)."""
 
     def __post_init__(self) -> None:
         require(self.hierarchy in ("hsnac", "snac"), "hierarchy", self.hierarchy, "is not 'hsnac' or 'snac'")

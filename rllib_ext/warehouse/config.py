@@ -58,10 +58,10 @@ class WarehouseModelSection:
     at 0 no longer makes long walks look worse than waiting (docs/results/warehouse.md)."""
     target_layout: Literal["dense", "legal"] = "dense"
     """How a worker sees its targets (:class:`envs.warehouse.hierarchy.HierarchyConfig`). ``dense``: one
-    entry per location, ~1,372 at the thesis preset. ``legal``: one slot per legal target (a few dozen),
+    entry per location (1,284 for an AGV, 1,276 for a picker at the thesis preset). ``legal``: one slot per legal target (a few dozen),
     with their location ids in a ``targets`` entry; the worker networks and their parameters are the
     same (the policy head's row of each slot's target is gathered), so a worker gives every legal target
-    the probability the dense layout gives it, while the sampled and trained batches are ~40x smaller."""
+    the probability the dense layout gives it, while the worker rows of the batches are ~40-100x smaller."""
     action_scorer_hidden: int = 32
     """Width of the hidden layer of that per-target scorer."""
     distance_bias_init: float = 0.0

@@ -19,7 +19,7 @@ model:
   distance_bias: true
   action_features: true
   smdp_discount: true
-  action_scorer_hidden: 8  # the scorer runs over all 1372 targets: keep it small (learner cost)
+  action_scorer_hidden: 8  # the dense layout scores all 1,284 targets: keep it small (learner cost)
 algorithm:
   name: ppo
   gamma: 0.99  # per warehouse step (smdp_discount)
