@@ -35,6 +35,21 @@ ACTION_FEATURES = 8
 SECTOR_FEATURES = 2 + 2 * ACTION_FEATURES
 
 
+def _agv_columns(d_me, here, open_, station, picker_eta, pickers_there) -> np.ndarray:
+    """The 8 AGV action-feature columns (order of :meth:`WarehouseFeatures.action_features`), stacked last;
+    the inputs broadcast against each other."""
+    cols = np.broadcast_arrays(
+        d_me, here * open_, here * (1.0 - open_), open_, station, picker_eta, pickers_there, open_ * picker_eta
+    )
+    return np.stack(cols, axis=-1)
+
+
+def _picker_columns(d_me, here, waiting, heading, meet, others_there, requested) -> np.ndarray:
+    """The 8 picker action-feature columns, stacked last; the inputs broadcast against each other."""
+    cols = np.broadcast_arrays(d_me, here, here * (waiting > 0), waiting, heading, meet, others_there, requested)
+    return np.stack(cols, axis=-1)
+
+
 class WarehouseFeatures:
     """Static per-layout data and the vectorised feature builders (coordinates, not ids)."""
 
@@ -161,25 +176,13 @@ class WarehouseFeatures:
                 station[self.core.layout.stations[self.core.layout.stations < A]] = 1.0
             picker_eta = core.dist[core.node[V:], :A].min(axis=0).astype(np.float32) / scale
             pickers_there = np.bincount(tgt[V:][tgt[V:] < A], minlength=A)[:A].astype(np.float32)
-            return np.stack(
-                [
-                    d_me,
-                    here * open_,
-                    here * (1.0 - open_),
-                    open_,
-                    station,
-                    picker_eta,
-                    pickers_there,
-                    open_ * picker_eta,
-                ],
-                axis=1,
-            )
+            return _agv_columns(d_me, here, open_, station, picker_eta, pickers_there)
         waiting, heading, eta = self._requests(tgt, A)
         requested = ((waiting + heading) > 0).astype(np.float32)
         meet = np.where(requested > 0, np.minimum(np.maximum(d_me, eta), 1.0), 1.0).astype(np.float32)
         others = np.delete(tgt[V:], i - V)
         others_there = np.bincount(others[others < A], minlength=A)[:A].astype(np.float32)
-        return np.stack([d_me, here, here * (waiting > 0), waiting, heading, meet, others_there, requested], axis=1)
+        return _picker_columns(d_me, here, waiting, heading, meet, others_there, requested)
 
     def sector_features(self, c: dict[str, np.ndarray], i: int, legal: np.ndarray) -> np.ndarray:
         """``[S, SECTOR_FEATURES]`` per-sector summary of worker ``i``'s legal targets (manager input; ours).
@@ -237,19 +240,7 @@ class WarehouseFeatures:
             picker_eta = core.dist[core.node[V:], :A].min(axis=0).astype(np.float32) / scale
             t = tgt[V:]
             pickers_there = np.bincount(t[t < A], minlength=A)[:A].astype(np.float32)
-            feats = np.stack(
-                [
-                    d_me,
-                    here * open_,
-                    here * (1.0 - open_),
-                    open_,
-                    station,
-                    np.broadcast_to(picker_eta, (n, A)),
-                    np.broadcast_to(pickers_there, (n, A)),
-                    open_ * picker_eta,
-                ],
-                axis=2,
-            )
+            feats = _agv_columns(d_me, here, open_, station, picker_eta, pickers_there)
             out.update(zip(agvs.tolist(), feats))
         if pickers.size:
             A = core.n_items
@@ -269,19 +260,7 @@ class WarehouseFeatures:
             own = tgt[pickers]
             ok = own < A
             others_there[rows[ok], own[ok]] -= 1.0
-            feats = np.stack(
-                [
-                    d_me,
-                    here,
-                    here * (waiting > 0),
-                    np.broadcast_to(waiting, (n, A)),
-                    np.broadcast_to(heading, (n, A)),
-                    meet,
-                    others_there,
-                    np.broadcast_to(requested, (n, A)),
-                ],
-                axis=2,
-            )
+            feats = _picker_columns(d_me, here, waiting, heading, meet, others_there, requested)
             out.update(zip(pickers.tolist(), feats))
         return out
 
@@ -311,20 +290,7 @@ class WarehouseFeatures:
             station = (np.isin(a, self.core.layout.stations) & (c["complete"][w] != 0)).astype(np.float32)
             picker_eta = core.dist[np.ix_(core.node[V:], a)].min(axis=0).astype(np.float32) / scale
             pickers_there = (tgt[V:][None, :] == a[:, None]).sum(axis=1).astype(np.float32)
-            h = here[agv]
-            out[agv] = np.stack(
-                [
-                    d_me[agv],
-                    h * open_,
-                    h * (1.0 - open_),
-                    open_,
-                    station,
-                    picker_eta,
-                    pickers_there,
-                    open_ * picker_eta,
-                ],
-                axis=1,
-            )
+            out[agv] = _agv_columns(d_me[agv], here[agv], open_, station, picker_eta, pickers_there)
         picker = ~agv
         if picker.any():
             w, a = workers[picker], targets[picker]
@@ -334,8 +300,7 @@ class WarehouseFeatures:
             d = d_me[picker]
             meet = np.where(requested > 0, np.minimum(np.maximum(d, et), 1.0), 1.0).astype(np.float32)
             others = (tgt[V:][None, :] == a[:, None]).sum(axis=1) - (tgt[w] == a)
-            h = here[picker]
-            out[picker] = np.stack([d, h, h * (wa > 0), wa, he, meet, others.astype(np.float32), requested], axis=1)
+            out[picker] = _picker_columns(d, here[picker], wa, he, meet, others.astype(np.float32), requested)
         return out
 
     def sector_counts(self, legal: np.ndarray) -> np.ndarray:
