@@ -123,6 +123,33 @@ class WarehouseFeatures:
             ]
         ).astype(np.float32)
 
+    def worker_obs_many(self, c: dict[str, np.ndarray], which: np.ndarray, sectors: np.ndarray) -> np.ndarray:
+        """``[n, dim]``: :meth:`worker_obs` of the workers ``which`` (all AGVs or all pickers), assigned sectors
+        ``sectors`` (``-1``: none), in a few array operations (the same numbers, tested)."""
+        core = self.core
+        V, n = core.V, len(which)
+        which = np.asarray(which, dtype=np.int64)
+        agv = bool(which[0] < V)
+        sec = np.zeros((n, self.S), dtype=np.float32)
+        has = sectors >= 0
+        sec[np.flatnonzero(has), sectors[has]] = 1.0
+        ident = np.zeros((n, V if agv else core.P), dtype=np.float32)
+        ident[np.arange(n), which if agv else which - V] = 1.0
+        if agv:
+            own = [c["lines"][which].reshape(n, -1), c["complete"][which, None]]
+        else:
+            own = [np.broadcast_to(c["lines"].ravel(), (n, c["lines"].size)), np.broadcast_to(c["complete"], (n, V))]
+        blocks = [
+            np.full((n, 1), 1.0 if agv else 0.0, dtype=np.float32),
+            ident,
+            self.xy[c["cur"][which]],
+            *own,
+            np.broadcast_to(c["pos"], (n, c["pos"].size)),
+            np.broadcast_to(c["moving"], (n, c["moving"].size)),
+            sec,
+        ]
+        return np.concatenate(blocks, axis=1).astype(np.float32)
+
     def _requests(self, tgt: np.ndarray, A: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per item location ``< A``: AGVs waiting there with the line open, AGVs heading there with it open,
         and the soonest such AGV's remaining distance (0 when one waits; inf where none). ``tgt``: every
@@ -308,11 +335,17 @@ class WarehouseFeatures:
         return np.bincount(self.sector[: legal.size][legal], minlength=self.S)
 
     def sector_features_many(
-        self, feats: dict[int, np.ndarray], masks: list[np.ndarray], which: np.ndarray, compact: bool = False
+        self,
+        feats: dict[int, np.ndarray],
+        masks: list[np.ndarray],
+        which: np.ndarray,
+        compact: bool = False,
+        legal: dict[int, np.ndarray] | None = None,
     ) -> dict[int, np.ndarray]:
         """:meth:`sector_features` of every worker in ``which``, from :meth:`action_features_many`'s output
         (or, with ``compact``, from per-worker rows at its legal targets only, in ``flatnonzero(masks[i])``
-        order: :meth:`action_features_pairs`).
+        order: :meth:`action_features_pairs`). ``legal``: ``flatnonzero(masks[i])`` per worker, where the
+        caller has it already.
 
         Only the legal targets are read (a handful per worker): every
         (worker, legal target) pair is keyed by (worker, sector), sorted, and
@@ -327,7 +360,7 @@ class WarehouseFeatures:
         # every (worker, legal target) pair, keyed by (row, sector) and sorted so each key is one run
         rows, targets = [], []
         for r, i in enumerate(idx):
-            t = np.flatnonzero(masks[i])
+            t = np.flatnonzero(masks[i]) if legal is None else legal[i]
             rows.append(np.full(t.size, r, dtype=np.int64))
             targets.append(t)
         row, tgt = np.concatenate(rows), np.concatenate(targets)

@@ -387,18 +387,44 @@ class WarehouseHierarchy:
         key = (self.core.episode, self.core.t)
         if point is None or point["key"] != key:
             f = self.features
-            point = self._cache = {"key": key, "c": f.common(), "masks": self.legal_masks(), "feats": {}}
+            agv, picker = self.core.action_masks()
+            masks = list(agv) + list(picker)  # rows of the two arrays: views, not copies
+            point = self._cache = {
+                "key": key,
+                "c": f.common(),
+                "masks": masks,
+                "by_type": (agv, picker),
+                "legal": {},  # worker -> flatnonzero(masks[worker]), filled on demand
+                "feats": {},
+            }
         if self.config.action_features:
             missing = [i for i in np.asarray(which).tolist() if i not in point["feats"]]
             if missing and self.legal_layout:  # rows at each worker's legal targets only
-                legal = [np.flatnonzero(point["masks"][i]) for i in missing]
+                legal = self._legal_targets(point, missing)
                 rows = self.features.action_features_pairs(
-                    point["c"], np.repeat(missing, [t.size for t in legal]), np.concatenate(legal)
+                    point["c"],
+                    np.repeat(missing, [legal[i].size for i in missing]),
+                    np.concatenate([legal[i] for i in missing]),
                 )
-                point["feats"].update(zip(missing, np.split(rows, np.cumsum([t.size for t in legal])[:-1])))
+                point["feats"].update(zip(missing, np.split(rows, np.cumsum([legal[i].size for i in missing])[:-1])))
             elif missing:
                 point["feats"].update(self.features.action_features_many(point["c"], np.asarray(missing)))
         return point
+
+    def _legal_targets(self, point: dict[str, Any], which) -> dict[int, np.ndarray]:
+        """``flatnonzero`` of the legal mask of every worker in ``which`` (cached in the point), one
+        ``nonzero`` per worker type."""
+        known = point["legal"]
+        missing = np.asarray([i for i in np.asarray(which).tolist() if i not in known], dtype=np.int64)
+        V = self.core.V
+        for is_agv, legal_2d in zip((True, False), point["by_type"]):
+            w = missing[missing < V] if is_agv else missing[missing >= V]
+            if not w.size:
+                continue
+            rows, targets = np.nonzero(legal_2d[w if is_agv else w - V])
+            counts = np.bincount(rows, minlength=w.size)
+            known.update(zip(w.tolist(), np.split(targets, np.cumsum(counts)[:-1])))
+        return known
 
     def _manager_obs(self, which: np.ndarray | None = None):
         f = self.features
@@ -408,24 +434,32 @@ class WarehouseHierarchy:
         deciding = np.zeros(self.core.W, dtype=bool)
         deciding[self.pending] = True
         g = f.global_obs(c, deciding)
+        legal = self._legal_targets(point, which)
         if self.config.action_features:
-            sector_feats = f.sector_features_many(point["feats"], masks, which, compact=self.legal_layout)
+            sector_feats = f.sector_features_many(point["feats"], masks, which, compact=self.legal_layout, legal=legal)
+        idx = np.asarray(which, dtype=np.int64)
+        n = idx.size
+        onehots = np.zeros((n, self.core.W), dtype=np.float32)
+        onehots[np.arange(n), idx] = 1.0
+        if self.config.mask_manager:  # a sector is allowed where the worker has a legal target
+            per = [legal[i] for i in idx.tolist()]
+            rows = np.repeat(np.arange(n), [t.size for t in per])
+            held = np.bincount(rows * self.S + f.sector[np.concatenate(per)], minlength=n * self.S)
+            sector_masks = (held.reshape(n, self.S) > 0).astype(np.int8)
+        else:
+            sector_masks = np.ones((n, self.S), dtype=np.int8)
         out = {}
-        for i in which:
-            onehot = np.zeros(self.core.W, dtype=np.float32)
-            onehot[i] = 1.0
-            if self.config.mask_manager:
-                sector_mask = (f.sector_counts(masks[i]) > 0).astype(np.int8)
-            else:
-                sector_mask = np.ones(self.S, dtype=np.int8)
-            out[self.managers[i]] = {"observations": g, "worker": onehot, "action_mask": sector_mask}
+        for r, i in enumerate(idx.tolist()):
+            out[self.managers[i]] = {"observations": g, "worker": onehots[r], "action_mask": sector_masks[r]}
             if self.config.action_features:
                 out[self.managers[i]]["sector_features"] = sector_feats[int(i)]
         return out
 
     def _worker_obs(self, sectors: np.ndarray | None, which: np.ndarray | None = None, count: bool = True):
-        f = self.features
         which = self.pending if which is None else which
+        if self.legal_layout:
+            return self._slot_obs_many(sectors, np.asarray(which, dtype=np.int64), count)
+        f = self.features
         point = self._point(which)
         c, masks = point["c"], point["masks"]
         obs, infos = {}, {}
@@ -440,44 +474,70 @@ class WarehouseHierarchy:
                     mask, fallback = legal, True
                     self.fallbacks += int(count)
             name = self.workers[i]
-            if self.legal_layout:
-                obs[name] = self._slot_obs(point, int(i), sector, legal, mask)
-            else:
-                obs[name] = {
-                    "observations": f.worker_obs(c, int(i), sector),
-                    "action_mask": mask.astype(np.int8),
-                    "distance": f.distances(int(i)),
-                }
-                if self.config.action_features:
-                    obs[name]["action_features"] = point["feats"][int(i)]  # a row of this point's own array
+            obs[name] = {
+                "observations": f.worker_obs(c, int(i), sector),
+                "action_mask": mask.astype(np.int8),
+                "distance": f.distances(int(i)),
+            }
+            if self.config.action_features:
+                obs[name]["action_features"] = point["feats"][int(i)]  # a row of this point's own array
             infos[name] = {"sector": -1 if sector is None else sector, "sector_fallback": fallback}
         return obs, infos
 
-    def _slot_obs(self, point: dict[str, Any], i: int, sector: int | None, legal: np.ndarray, mask: np.ndarray):
-        """``target_layout: legal``: worker ``i``'s observation over slots (its ``mask``'s targets, padded)."""
+    def _slot_obs_many(self, sectors: np.ndarray | None, which: np.ndarray, count: bool):
+        """``target_layout: legal``: the observations over slots of the workers ``which``, built per worker type
+        in array operations (each worker's ``mask`` targets in increasing order, padded; the same entries as the
+        dense layout's at those targets, tested). Each worker's entries are rows of its type's arrays."""
         core, f = self.core, self.features
-        n = self.num_slots(i)
-        chosen = np.flatnonzero(mask)
-        k = chosen.size
-        self._slot_targets[i] = chosen
-        targets = np.zeros(n, dtype=np.int64)
-        targets[:k] = chosen
-        valid = np.zeros(n, dtype=np.int8)
-        valid[:k] = 1
-        distance = np.zeros(n, dtype=np.float32)
-        distance[:k] = core.dist[core.node[i], chosen] / f.dist_scale
-        out = {
-            "observations": f.worker_obs(point["c"], i, sector),
-            "targets": targets,
-            "action_mask": valid,
-            "distance": distance,
+        point = self._point(which)
+        c = point["c"]
+        V = core.V
+        assigned = np.full(which.size, -1, dtype=np.int64) if sectors is None else sectors[which]
+        obs, infos = {}, {}
+        for is_agv, legal_2d in zip((True, False), point["by_type"]):
+            pick = (which < V) if is_agv else (which >= V)
+            w = which[pick]
+            if not w.size:
+                continue
+            n, sec = w.size, assigned[pick]
+            legal = legal_2d[w if is_agv else w - V]  # [n, A]
+            A = legal.shape[1]
+            mask = legal & ((sec[:, None] < 0) | (f.sector[None, :A] == sec[:, None]))
+            fallback = ~mask.any(axis=1)
+            if fallback.any():  # documented fallback: ignore the sector
+                mask[fallback] = legal[fallback]
+                self.fallbacks += int(count) * int(fallback.sum())
+            rows, targets = np.nonzero(mask)  # row-major: each worker's targets in increasing order
+            counts = np.bincount(rows, minlength=n)
+            starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+            slot = np.arange(rows.size) - starts[rows]
+            L = self.num_slots(int(w[0]))
+            ids = np.zeros((n, L), dtype=np.int64)
+            ids[rows, slot] = targets
+            valid = np.zeros((n, L), dtype=np.int8)
+            valid[rows, slot] = 1
+            distance = np.zeros((n, L), dtype=np.float32)
+            distance[rows, slot] = core.dist[core.node[w[rows]], targets] / f.dist_scale
+            observations = f.worker_obs_many(c, w, sec)
+            if self.config.action_features:
+                # each worker's rows at flatnonzero(legal) (the manager step's); the mask is a subset of them
+                at = (np.cumsum(legal, axis=1) - 1)[rows, targets]
+                pairs = np.concatenate([point["feats"][int(i)] for i in w])
+                offset = np.concatenate([[0], np.cumsum(legal.sum(axis=1))[:-1]])
+                feats = np.zeros((n, L, ACTION_FEATURES), dtype=np.float32)
+                feats[rows, slot] = pairs[offset[rows] + at]
+            for r, i in enumerate(w.tolist()):
+                name = self.workers[i]
+                self._slot_targets[i] = ids[r, : counts[r]].copy()  # what the action decodes against
+                obs[name] = {"observations": observations[r], "targets": ids[r], "action_mask": valid[r]}
+                obs[name]["distance"] = distance[r]
+                if self.config.action_features:
+                    obs[name]["action_features"] = feats[r]
+                infos[name] = {"sector": int(sec[r]), "sector_fallback": bool(fallback[r])}
+        # the dict in the order of ``which`` (as the dense layout builds it)
+        return {self.workers[i]: obs[self.workers[i]] for i in which.tolist()}, {
+            self.workers[i]: infos[self.workers[i]] for i in which.tolist()
         }
-        if self.config.action_features:
-            feats = np.zeros((n, ACTION_FEATURES), dtype=np.float32)
-            rows = point["feats"][i]  # at flatnonzero(legal); the mask is a subset of it
-            feats[:k] = rows if k == rows.shape[0] else rows[np.searchsorted(np.flatnonzero(legal), chosen)]
-            out["action_features"] = feats
-        return out
 
 
 def split_config(config: dict[str, Any]) -> tuple[WarehouseConfig, HierarchyConfig]:
