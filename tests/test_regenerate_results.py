@@ -156,3 +156,35 @@ def test_committed_alphazero_networks_reproduce_their_raw_instances():
         for name in ("mean_reward", "utilisation", "optimality_ratio"):
             expected = sum(r[name] for r in records) / 3
             assert result["metrics"][name]["mean"] == pytest.approx(expected, abs=2e-6), (seed, name)
+
+
+def test_regenerate_warehouse_thesis_fast_table_from_raw_data():
+    check_page("benchmarks/warehouse_thesis_table.py", "report", "docs/results/warehouse/thesis_fast")
+
+
+def test_committed_warehouse_actors_reproduce_their_greedy_episodes():
+    """The thesis-preset HSNAC rows are what the committed actors do: each run's actors, rebuilt from their plain
+    tensors without Ray (``coopmarl infer --weights-only``'s code path), replay its first greedy evaluation episode
+    with the metrics recorded in its raw file."""
+    import json
+
+    from envs.common.config import from_mapping
+    from envs.common.stats import episode_seeds
+    from envs.warehouse.core import WarehouseConfig
+    from envs.warehouse.hierarchy import HierarchyConfig, WarehouseHierarchy
+    from rllib_ext.warehouse.deploy import ExportedWarehousePolicy, run_episode
+
+    data = REPO / "docs" / "results" / "warehouse" / "thesis_fast"
+    runs = [json.loads(p.read_text()) for p in sorted(data.glob("*.json")) if p.name != "baselines.json"]
+    assert len(runs) >= 3, "three training seeds committed"
+    for run in runs:
+        art = data / run["artefact"]
+        meta = json.loads((art / "policy.json").read_text())
+        assert meta["hierarchy"]["target_layout"] == run["target_layout"]
+        view = WarehouseHierarchy(
+            from_mapping(WarehouseConfig, meta["env"]["config"]), from_mapping(HierarchyConfig, meta["hierarchy"])
+        )
+        policy = ExportedWarehousePolicy(art, weights_only=True)
+        seed = episode_seeds(run["evaluation_seed"], len(run["greedy"]))[0]
+        run_episode(view, policy, seed)
+        assert view.core.metrics() == run["greedy"][0], run["run"]

@@ -1,0 +1,270 @@
+"""Thesis Table 4.1 for the learned warehouse policies: per seed, per episode, raw data committed (issue 20).
+
+Three steps, each one command::
+
+    # 1. every run (one training seed each) evaluated on the same episodes, sampled and greedy;
+    #    one JSON per run: its training curve per iteration and its metrics per evaluation episode
+    .venv/bin/python benchmarks/warehouse_thesis_table.py collect RUN_DIR [RUN_DIR ...] \\
+        --episodes 50 --out docs/results/warehouse/thesis_fast
+    # 2. FM and PDM on the same episodes (per episode)
+    .venv/bin/python benchmarks/warehouse_thesis_table.py baselines tune_configs/warehouse/thesis.yaml \\
+        --episodes 50 --out docs/results/warehouse/thesis_fast
+    # 3. the table of docs/results/warehouse.md (between its thesis-fast markers) from those files
+    .venv/bin/python benchmarks/warehouse_thesis_table.py report docs/results/warehouse/thesis_fast [--check]
+
+``RUN_DIR`` is a ``coopmarl train`` experiment directory (its latest checkpoint is evaluated and exported,
+actor-only, to ``OUT/artefacts/<run>/``). Evaluation
+episodes are ``episode_seeds(--seed, --episodes)``, the seeds of ``coopmarl evaluate`` and ``coopmarl
+baseline``. ``sampled`` draws each action from the policy (one torch generator seeded by ``--seed``),
+``greedy`` takes the argmax. A run's file is written when its evaluation ends, so an interrupted collect
+keeps the runs already done. ``report --check`` exits 1 when the page disagrees with the files.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+PAGE = REPO / "docs" / "results" / "warehouse.md"
+BEGIN, END = "<!-- thesis-fast:begin -->", "<!-- thesis-fast:end -->"
+COLUMNS = ("agv_distance_m", "agv_idle_s", "agv_pick_rate", "picker_distance_m", "picker_idle_s", "picker_pick_rate")
+HEADER = ("AGV dist (m)", "AGV idle (s)", "AGV pick rate", "picker dist (m)", "picker idle (s)", "picker pick rate")
+#: Thesis Table 4.1 (means; the thesis gives 8 seeds x 8,000 episodes for the learned rows).
+THESIS = {
+    "HSNAC": (1887, 779.5, 69.99, 2299, 688.4, 139.98),
+    "SNAC": (1975, 952.6, 63.80, 3678, 586.0, 127.59),
+    "PDM": (1529, 1028.6, 56.80, 1104, 1084.5, 113.61),
+    "FM": (1970, 514.1, 78.78, 1620, 582.5, 157.57),
+}
+
+
+def _ci95(values) -> float:
+    v = np.asarray(values, dtype=float)
+    return 1.96 * float(v.std(ddof=1)) / math.sqrt(v.size) if v.size > 1 else float("nan")
+
+
+def _curve(trial: Path) -> dict[str, list]:
+    rows = [json.loads(line) for line in (trial / "result.json").read_text().splitlines() if line.strip()]
+    runners = [r.get("env_runners", {}) for r in rows]
+    return {
+        "iteration": [r["training_iteration"] for r in rows],
+        "time_s": [r["time_total_s"] for r in rows],
+        # the metric is a sum over the episodes that ended in the iteration (missing or nan where none did)
+        "warehouse_steps_of_finished_episodes": np.nancumsum(
+            [np.nan if e.get("warehouse_steps_sampled") is None else e["warehouse_steps_sampled"] for e in runners]
+        ).tolist(),
+        "env_steps": [e.get("num_env_steps_sampled_lifetime", 0.0) for e in runners],
+        "episodes": [e.get("num_episodes_lifetime", 0.0) for e in runners],
+        "picker_pick_rate": [e.get("picker_pick_rate") for e in runners],  # None where no episode ended
+    }
+
+
+def cmd_collect(args) -> None:
+    import torch
+
+    import rllib_ext.training  # noqa: F401  (registers the domains)
+    from envs.common.stats import episode_seeds
+    from envs.warehouse.hierarchy import WarehouseHierarchy
+    from rllib_ext.checkpoints import load_experiment, load_module
+    from rllib_ext.export import export
+    from rllib_ext.warehouse.config import hierarchy_config, model_section
+    from rllib_ext.warehouse.deploy import run_episode
+    from rllib_ext.warehouse.evaluation import ModulesPolicy
+
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    from warehouse_hsnac import trial_dir
+
+    torch.set_num_threads(1)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    seeds = episode_seeds(args.seed, args.episodes)
+    for run in args.runs:
+        trial = trial_dir(Path(run))
+        checkpoints = sorted(trial.glob("checkpoint_*"), key=lambda p: p.name)
+        if not checkpoints:
+            raise SystemExit(f"{run}: no checkpoint_* in {trial}")
+        checkpoint = checkpoints[-1]
+        experiment = load_experiment(checkpoint)
+        model = model_section(experiment)
+        env = WarehouseHierarchy(experiment.env.config, hierarchy_config(model))
+        needed = ("manager", "agv", "picker") if env.hierarchical else ("agv", "picker")
+        modules = {mid: load_module(checkpoint, mid) for mid in needed}
+        curve = _curve(trial)
+        record = {
+            "run": Path(run).name,
+            "method": model.hierarchy.upper(),
+            "training_seed": experiment.sections["training"].seed,
+            "target_layout": model.target_layout,
+            "checkpoint": checkpoint.name,
+            "iterations": curve["iteration"][-1],
+            "training_wall_s": curve["time_s"][-1],
+            "env_steps": curve["env_steps"][-1],
+            "warehouse_steps_of_finished_episodes": curve["warehouse_steps_of_finished_episodes"][-1],
+            "episodes_trained": curve["episodes"][-1],
+            "evaluation_seed": args.seed,
+            "curve": curve,
+        }
+        for mode in args.modes:
+            policy = ModulesPolicy(modules, explore=mode == "sampled", seed=args.seed)
+            t0, per_episode = time.perf_counter(), []
+            for k, s in enumerate(seeds):
+                run_episode(env, policy, s)
+                per_episode.append(env.core.metrics())
+                print(f"{record['run']} {mode}: episode {k + 1}/{len(seeds)}", file=sys.stderr, flush=True)
+            record[mode] = per_episode
+            record[f"{mode}_wall_s"] = time.perf_counter() - t0
+        # the evaluated actors, actor-only (a test replays greedy episodes from them without Ray)
+        art = out / "artefacts" / record["run"]
+        if art.exists():
+            shutil.rmtree(art)
+        export(checkpoint, art)
+        record["artefact"] = str(art.relative_to(out))
+        path = out / f"{record['run']}.json"
+        path.write_text(json.dumps(record, indent=1) + "\n")
+        print(f"wrote {path}", flush=True)
+
+
+def cmd_baselines(args) -> None:
+    import yaml
+
+    from envs.common.config import from_mapping
+    from envs.common.stats import episode_seeds
+    from envs.warehouse import WarehouseConfig, run_baseline
+
+    data = yaml.safe_load(Path(args.config).read_text())
+    config = from_mapping(WarehouseConfig, data["env"]["config"], prefix="env.config")
+    seeds = episode_seeds(args.seed, args.episodes)
+    record = {"config": args.config, "evaluation_seed": args.seed}
+    for h in ("pdm", "fm"):
+        record[h] = run_baseline(config, h, seeds)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "baselines.json").write_text(json.dumps(record, indent=1) + "\n")
+    print(f"wrote {out / 'baselines.json'}")
+
+
+def _cells(per_episode: list[dict]) -> list[str]:
+    return [f"{np.mean([m[c] for m in per_episode]):.2f} ± {_ci95([m[c] for m in per_episode]):.2f}" for c in COLUMNS]
+
+
+def tables(raw: Path) -> str:
+    base = json.loads((raw / "baselines.json").read_text())
+    runs = [json.loads(p.read_text()) for p in sorted(raw.glob("*.json")) if p.name != "baselines.json"]
+    runs.sort(key=lambda r: (r["method"], r["training_seed"]))
+    pdm = float(np.mean([m["picker_pick_rate"] for m in base["pdm"]]))
+    fm = float(np.mean([m["picker_pick_rate"] for m in base["fm"]]))
+    n_eval = len(base["pdm"])
+    lines = [
+        f"Evaluation: {n_eval} episodes per run, `episode_seeds({base['evaluation_seed']}, {n_eval})`, the "
+        "same for every row; mean ± 95 % CI over the episodes (raw data: `warehouse/thesis_fast/`).",
+        "",
+        "| policy | " + " | ".join(HEADER) + " | completed | vs PDM | vs FM |",
+        "|---" * (len(HEADER) + 4) + "|",
+    ]
+    for r in runs:
+        for mode in ("sampled", "greedy"):
+            if mode not in r:
+                continue
+            eps = r[mode]
+            rate = float(np.mean([m["picker_pick_rate"] for m in eps]))
+            done = float(np.mean([m["completed"] for m in eps]))
+            lines.append(
+                f"| {r['method']} seed {r['training_seed']}, {mode} | "
+                + " | ".join(_cells(eps))
+                + f" | {done:.2f} | {rate / pdm - 1:+.1%} | {rate / fm - 1:+.1%} |"
+            )
+    for h in ("pdm", "fm"):
+        eps = base[h]
+        lines.append(
+            f"| {h.upper()} | " + " | ".join(_cells(eps)) + f" | {np.mean([m['completed'] for m in eps]):.2f} | | |"
+        )
+    for name, row in THESIS.items():
+        lines.append(
+            f"| {name} (thesis) | "
+            + " | ".join(f"{v:g}" for v in row)
+            + " | | "
+            + (
+                f"{row[5] / THESIS['PDM'][5] - 1:+.1%} | {row[5] / THESIS['FM'][5] - 1:+.1%} |"
+                if name in ("HSNAC", "SNAC")
+                else " | |"
+            )
+        )
+    lines += [
+        "",
+        "| method, mode | seeds | picker pick rate: mean of the seeds' means ± std over seeds | vs PDM | vs FM | "
+        "iterations | episodes trained per seed | training wall-clock per seed (s) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for method in sorted({r["method"] for r in runs}):
+        group = [r for r in runs if r["method"] == method]
+        for mode in ("sampled", "greedy"):
+            means = [float(np.mean([m["picker_pick_rate"] for m in r[mode]])) for r in group if mode in r]
+            if not means:
+                continue
+            mean, std = float(np.mean(means)), float(np.std(means, ddof=1)) if len(means) > 1 else float("nan")
+            lines.append(
+                f"| {method}, {mode} | {', '.join(str(r['training_seed']) for r in group)} | {mean:.2f} ± {std:.2f} | "
+                f"{mean / pdm - 1:+.1%} | {mean / fm - 1:+.1%} | "
+                f"{', '.join(str(r['iterations']) for r in group)} | "
+                f"{', '.join(format(r['episodes_trained'], '.0f') for r in group)} | "
+                f"{', '.join(format(r['training_wall_s'], '.0f') for r in group)} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+def cmd_report(args) -> int:
+    page = PAGE.read_text()
+    if BEGIN not in page or END not in page:
+        raise SystemExit(f"{PAGE}: no {BEGIN} ... {END} block")
+    head, rest = page.split(BEGIN, 1)
+    _, tail = rest.split(END, 1)
+    new = head + BEGIN + "\n" + tables(Path(args.raw)) + END + tail
+    if args.check:
+        if new != page:
+            print(f"{PAGE} disagrees with {args.raw}: rerun without --check", file=sys.stderr)
+            return 1
+        return 0
+    PAGE.write_text(new)
+    print(f"wrote {PAGE}")
+    return 0
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    c = sub.add_parser("collect")
+    c.add_argument("runs", nargs="+")
+    c.add_argument("--episodes", type=int, default=50)
+    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--modes", nargs="+", default=["sampled", "greedy"], choices=["sampled", "greedy"])
+    c.add_argument("--out", required=True)
+    b = sub.add_parser("baselines")
+    b.add_argument("config")
+    b.add_argument("--episodes", type=int, default=50)
+    b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--out", required=True)
+    r = sub.add_parser("report")
+    r.add_argument("raw")
+    r.add_argument("--check", action="store_true")
+    args = parser.parse_args()
+    os.chdir(REPO)
+    if args.cmd == "collect":
+        cmd_collect(args)
+    elif args.cmd == "baselines":
+        cmd_baselines(args)
+    else:
+        return cmd_report(args)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
