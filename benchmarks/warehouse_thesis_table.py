@@ -70,6 +70,7 @@ def _curve(trial: Path) -> dict[str, list]:
 
 def cmd_collect(args) -> None:
     import torch
+    from warehouse_hsnac import trial_dir  # benchmarks/ is on sys.path when run as a script
 
     import rllib_ext.training  # noqa: F401  (registers the domains)
     from envs.common.stats import episode_seeds
@@ -79,9 +80,6 @@ def cmd_collect(args) -> None:
     from rllib_ext.warehouse.config import hierarchy_config, model_section
     from rllib_ext.warehouse.deploy import run_episode
     from rllib_ext.warehouse.evaluation import ModulesPolicy
-
-    sys.path.insert(0, str(REPO / "benchmarks"))
-    from warehouse_hsnac import trial_dir
 
     torch.set_num_threads(1)
     out = Path(args.out)
