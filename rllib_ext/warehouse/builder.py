@@ -65,7 +65,8 @@ def build_warehouse_config(experiment: exp_mod.Experiment):
     _, config_class = learners.ALGORITHMS[algo.name]
     config = (
         config_class()
-        .environment(env_name, env_config=env_config)
+        # RLlib's env check steps with unmasked random actions; with slots a padding slot is an error by design
+        .environment(env_name, env_config=env_config, disable_env_checking=model.target_layout == "legal")
         .framework("torch")
         .env_runners(rollout_fragment_length="auto")
         .multi_agent(

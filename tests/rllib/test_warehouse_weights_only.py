@@ -53,8 +53,14 @@ RUNS = {
     "hsnac": ["model.action_features=true"],
     "snac": ["model.hierarchy=snac", "model.distance_bias=false", "model.smdp_discount=true"],
     "legal": ["model.action_features=true", "model.target_layout=legal"],  # HSNAC, workers over slots
+    "legal-snac": ["model.hierarchy=snac", "model.action_features=true", "model.target_layout=legal"],
 }
-MODULES = {"hsnac": {"manager", "agv", "picker"}, "snac": {"agv", "picker"}, "legal": {"manager", "agv", "picker"}}
+MODULES = {
+    "hsnac": {"manager", "agv", "picker"},
+    "snac": {"agv", "picker"},
+    "legal": {"manager", "agv", "picker"},
+    "legal-snac": {"agv", "picker"},
+}
 
 
 @pytest.fixture(scope="module")
@@ -133,7 +139,7 @@ def real_observations(art: Path, policy: ExportedWarehousePolicy, episodes: int 
                 break
 
 
-@pytest.mark.parametrize("hierarchy", ["hsnac", "snac", "legal"])
+@pytest.mark.parametrize("hierarchy", ["hsnac", "snac", "legal", "legal-snac"])
 def test_export_writes_every_module_as_plain_tensors_with_its_architecture(artefacts, hierarchy):
     from rllib_ext.deploy import sha256
 
@@ -160,7 +166,7 @@ def test_export_writes_every_module_as_plain_tensors_with_its_architecture(artef
             assert arch["num_sectors"] == spec["action_space"]["n"] == spaces["action_mask"]["shape"][0]
         else:
             assert arch["kind"] == WORKER_KIND
-            if hierarchy == "legal":  # slots index the policy head's rows of every target
+            if hierarchy.startswith("legal"):  # slots index the policy head's rows of every target
                 assert arch["num_slots"] == spec["action_space"]["n"] == spaces["targets"]["shape"][0]
                 assert arch["num_actions"] == spaces["targets"]["high"] + 1 > arch["num_slots"]
                 assert spec["inputs"][:2] == ["observations", "targets"]
@@ -175,7 +181,7 @@ def test_export_writes_every_module_as_plain_tensors_with_its_architecture(artef
         assert "elapsed" in meta["modules"]["agv"]["observation_space"]["spaces"]  # SMDP: present, not read
 
 
-@pytest.mark.parametrize("hierarchy", ["hsnac", "snac", "legal"])
+@pytest.mark.parametrize("hierarchy", ["hsnac", "snac", "legal", "legal-snac"])
 def test_rebuilt_networks_compute_what_the_programs_compute_on_real_episodes(artefacts, hierarchy):
     art = artefacts[hierarchy]
     threads = torch.get_num_threads()
@@ -206,7 +212,7 @@ def test_rebuilt_networks_compute_what_the_programs_compute_on_real_episodes(art
         torch.set_num_threads(threads)
 
 
-@pytest.mark.parametrize("hierarchy", ["hsnac", "snac", "legal"])
+@pytest.mark.parametrize("hierarchy", ["hsnac", "snac", "legal", "legal-snac"])
 def test_cli_infer_weights_only_reports_weights_and_the_same_episodes(artefacts, hierarchy):
     """The real ``coopmarl`` command; the weights-only run in a Python where ``import ray``, loading a TorchScript
     program and unpickling fail."""
@@ -225,7 +231,7 @@ def test_cli_infer_weights_only_reports_weights_and_the_same_episodes(artefacts,
     assert (runs["program"]["loaded_from"], runs["weights"]["loaded_from"]) == ("torchscript", "weights")
     assert runs["program"]["metrics"]["picker_pick_rate"]["n"] == 2
     assert runs["weights"]["metrics"] == runs["program"]["metrics"]  # the same episodes: equal numbers, no tolerance
-    assert runs["weights"]["hierarchy"] == ("hsnac" if hierarchy == "legal" else hierarchy)
+    assert runs["weights"]["hierarchy"] == {"legal": "hsnac", "legal-snac": "snac"}.get(hierarchy, hierarchy)
 
 
 def test_weights_only_acts_with_the_files_tensors(artefacts, tmp_path):
