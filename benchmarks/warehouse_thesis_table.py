@@ -97,6 +97,10 @@ def cmd_collect(args) -> None:
         needed = ("manager", "agv", "picker") if env.hierarchical else ("agv", "picker")
         modules = {mid: load_module(checkpoint, mid) for mid in needed}
         curve = _curve(trial)
+        # Tune numbers the checkpoints it saves every `checkpoint_every` iterations 0, 1, ...; a run stopped
+        # early has no checkpoint at its last iteration
+        every = experiment.sections["training"].checkpoint_every
+        saved_at = min(curve["iteration"][-1], every * (int(checkpoint.name.split("_")[-1]) + 1))
         record = {
             "run": Path(run).name,
             "method": model.hierarchy.upper(),
@@ -104,6 +108,7 @@ def cmd_collect(args) -> None:
             "target_layout": model.target_layout,
             "checkpoint": checkpoint.name,
             "iterations": curve["iteration"][-1],
+            "checkpoint_iteration": saved_at,
             "training_wall_s": curve["time_s"][-1],
             "env_steps": curve["env_steps"][-1],
             "warehouse_steps_of_finished_episodes": curve["warehouse_steps_of_finished_episodes"][-1],
@@ -199,7 +204,7 @@ def tables(raw: Path) -> str:
     lines += [
         "",
         "| method, mode | seeds | picker pick rate: mean of the seeds' means ± std over seeds | vs PDM | vs FM | "
-        "iterations | episodes trained per seed | training wall-clock per seed (s) |",
+        "iterations (of the evaluated checkpoint) | episodes trained per seed | training wall-clock per seed (s) |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for method in sorted({r["method"] for r in runs}):
@@ -212,7 +217,7 @@ def tables(raw: Path) -> str:
             lines.append(
                 f"| {method}, {mode} | {', '.join(str(r['training_seed']) for r in group)} | {mean:.2f} ± {std:.2f} | "
                 f"{mean / pdm - 1:+.1%} | {mean / fm - 1:+.1%} | "
-                f"{', '.join(str(r['iterations']) for r in group)} | "
+                f"{', '.join(str(r.get('checkpoint_iteration', r['iterations'])) for r in group)} | "
                 f"{', '.join(format(r['episodes_trained'], '.0f') for r in group)} | "
                 f"{', '.join(format(r['training_wall_s'], '.0f') for r in group)} |"
             )
