@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import shutil
 import sys
@@ -32,6 +31,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from warehouse_table import ci95  # benchmarks/ is on sys.path when run as a script
 
 REPO = Path(__file__).resolve().parents[1]
 PAGE = REPO / "docs" / "results" / "warehouse.md"
@@ -45,11 +45,6 @@ THESIS = {
     "PDM": (1529, 1028.6, 56.80, 1104, 1084.5, 113.61),
     "FM": (1970, 514.1, 78.78, 1620, 582.5, 157.57),
 }
-
-
-def _ci95(values) -> float:
-    v = np.asarray(values, dtype=float)
-    return 1.96 * float(v.std(ddof=1)) / math.sqrt(v.size) if v.size > 1 else float("nan")
 
 
 def _curve(trial: Path) -> dict[str, list]:
@@ -156,7 +151,7 @@ def cmd_baselines(args) -> None:
 
 
 def _cells(per_episode: list[dict]) -> list[str]:
-    return [f"{np.mean([m[c] for m in per_episode]):.2f} ± {_ci95([m[c] for m in per_episode]):.2f}" for c in COLUMNS]
+    return [f"{np.mean([m[c] for m in per_episode]):.2f} ± {ci95([m[c] for m in per_episode]):.2f}" for c in COLUMNS]
 
 
 def tables(raw: Path) -> str:

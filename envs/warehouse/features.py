@@ -330,10 +330,6 @@ class WarehouseFeatures:
             out[picker] = _picker_columns(d, here[picker], wa, he, meet, others.astype(np.float32), requested)
         return out
 
-    def sector_counts(self, legal: np.ndarray) -> np.ndarray:
-        """``[S]`` legal targets per sector (``legal`` a bool mask over a worker's targets)."""
-        return np.bincount(self.sector[: legal.size][legal], minlength=self.S)
-
     def sector_features_many(
         self,
         feats: dict[int, np.ndarray],

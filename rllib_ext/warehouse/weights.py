@@ -229,21 +229,17 @@ class WeightsWorker(nn.Module):
 
     def forward(self, obs: Mapping[str, torch.Tensor]) -> torch.Tensor:
         h = self.actor_encoder(obs["observations"])
-        if self.slotted:
-            # an id outside the head would index out of range: clamp, and never let such a slot win
-            raw = obs["targets"].long()
-            idx = raw.clamp(0, self.num_targets - 1)
+        if self.slotted:  # the ids' range is checked against the artefact (check_layout, check_env_matches)
+            idx = obs["targets"].long()
             x = torch.einsum("blh,bh->bl", self.pi.weight[idx], h) + self.pi.bias[idx]
-            mask = obs["action_mask"] * (raw == idx).to(obs["action_mask"].dtype)
         else:
             x = self.pi(h)
-            mask = obs["action_mask"]
         if self.use_distance_bias:
             d = obs["distance"]
             x = x + self.distance_weight * d + self.wait_weight * (d == 0).to(x.dtype)
         if self.use_action_features:
             x = x + self.action_scorer(obs["action_features"]).squeeze(-1)
-        return mask_logits(x, mask)
+        return mask_logits(x, obs["action_mask"])
 
 
 class WeightsManager(nn.Module):
