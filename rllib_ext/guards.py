@@ -4,7 +4,8 @@
 * one driver at a time per experiment directory (an ``flock`` on :data:`LOCK_FILE`,
   released by the kernel when the driver dies, so a SIGKILLed sweep can resume);
 * ``--resume`` refuses a config that differs from the one the experiment started with,
-  naming the keys (Tune would resume the original trials and ignore the edits);
+  naming the keys (Tune would resume the original trials and ignore the edits), except a
+  raised ``training.iterations``: the experiment's trials then train on to the new count;
 * ``--resume`` repairs a saved state that names a checkpoint ``keep_checkpoints`` already
   deleted (a driver killed between the deletion and the next state save).
 """
@@ -64,24 +65,92 @@ def _flat(node: Any, prefix: str = "") -> dict[str, Any]:
     return {prefix: node}
 
 
-def check_resume_config(exp_dir: Path, experiment: exp_mod.Experiment) -> None:
-    """ConfigError listing the keys where ``experiment`` differs from the config the experiment started with."""
+#: The one key ``--resume`` lets change: raised, it trains the experiment's trials on (:func:`extend_trials`).
+ITERATIONS_KEY = "training.iterations"
+
+
+def check_resume_config(exp_dir: Path, experiment: exp_mod.Experiment) -> int | None:
+    """ConfigError listing the keys where ``experiment`` differs from the config the experiment started with.
+
+    ``training.iterations`` may be raised (with the FIFO scheduler: the others' rungs, populations and
+    logs are laid out over the original count). Returns the new count when it was raised, else None.
+    """
+    from rllib_ext import training as tr
+    from rllib_ext import tuning
+
     stored_path = exp_dir / "coopmarl_experiment.yaml"
     if not stored_path.is_file():
-        return
+        return None
     try:
         stored = yaml.safe_load(stored_path.read_text()) or {}
     except yaml.YAMLError as err:
         raise ConfigError(f"{stored_path}: corrupt ({err})") from None
     old, new = _flat(stored), _flat(json.loads(json.dumps(experiment.raw)))
     differ = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
+    raised = None
+    if ITERATIONS_KEY in differ:
+        before = old.get(ITERATIONS_KEY, tr.TrainingSection().iterations)
+        after = tr.sections(experiment)[2].iterations
+        scheduler = tuning.tune_section(experiment).scheduler.name
+        if after < before:
+            raise ConfigError(
+                f"--resume {str(exp_dir)!r}: {ITERATIONS_KEY} ({before!r} -> {after!r}): a resumed experiment "
+                f"can train longer, not shorter; its checkpoints are in {exp_dir}"
+            )
+        if after > before and scheduler != "fifo":
+            raise ConfigError(
+                f"--resume {str(exp_dir)!r}: {ITERATIONS_KEY} ({before!r} -> {after!r}) with tune.scheduler "
+                f"{scheduler!r}: only the fifo scheduler's trials can train on (the others lay out their "
+                f"rungs and perturbations over the original count)"
+            )
+        differ.remove(ITERATIONS_KEY)
+        raised = after if after > before else None
     if differ:
         shown = ", ".join(f"{k} ({old.get(k)!r} -> {new.get(k)!r})" for k in differ[:5])
         raise ConfigError(
             f"--resume {str(exp_dir)!r}: the config differs from the one this experiment started with "
             f"at {shown}{' ...' if len(differ) > 5 else ''}; a resumed sweep keeps its trials' original "
-            f"parameters, so undo the edits (or start a new run under another training.name)"
+            f"parameters, so undo the edits (or start a new run under another training.name; "
+            f"only {ITERATIONS_KEY} may be raised)"
         )
+    return raised
+
+
+def extend_trials(exp_dir: Path, iterations: int) -> list[str]:
+    """Let every trial of the saved state that stops before ``iterations`` train on to it.
+
+    Its stopping criterion and its config's ``training.iterations`` become ``iterations``, and a
+    finished (TERMINATED) trial is marked PAUSED, so that Tune's resume continues it from its latest
+    checkpoint: its iteration count, env-step counters, optimizer state and ``result.json`` go on
+    where they stopped. Errored and unfinished trials are resumed anyway and only get the new
+    criterion. Run after :func:`repair_deleted_checkpoints` and before
+    :func:`finish_trials_at_their_stop`. Local experiment directories only; the state is unpickled,
+    as Tune's own restore does.
+
+    Returns one line per extended trial.
+    """
+    return _edit_saved_trials(exp_dir, lambda trial, meta: _extend_trial(trial, meta, iterations))
+
+
+def _extend_trial(trial: dict[str, Any], meta: dict[str, Any], iterations: int) -> str | None:
+    """:func:`extend_trials` for one trial of the saved state (edited in place); its line, or None."""
+    criterion = dict(trial.get("stopping_criterion") or {})
+    stop_at = criterion.get("training_iteration")
+    if stop_at is None or stop_at >= iterations:
+        return None
+    criterion["training_iteration"] = iterations
+    trial["stopping_criterion"] = criterion
+    for key in ("config", "_Trial__unresolved_config", "evaluated_params"):
+        training = ((trial.get(key) or {}).get("coopmarl_experiment") or {}).get("training")
+        if isinstance(training, dict):
+            training["iterations"] = iterations
+    finished = trial.get("status") == "TERMINATED"
+    if finished:
+        trial["status"] = "PAUSED"
+    reached = int((meta.get("last_result") or {}).get("training_iteration", 0))
+    name = trial.get("relative_logdir") or trial.get("trial_id")
+    state = "finished" if finished else str(trial.get("status", "")).lower()
+    return f"{name}: {state} at iteration {reached}, trains on to {ITERATIONS_KEY} {iterations}"
 
 
 def _checkpoint_index(path: Path) -> int:

@@ -372,9 +372,14 @@ def run(
     if resume is not None:
         path = resume_dir(experiment, resume)
         if isinstance(path, Path):
-            guards.check_resume_config(path, experiment)
+            raised = guards.check_resume_config(path, experiment)
             lock = guards.lock_experiment(path)
-            for line in guards.repair_deleted_checkpoints(path) + guards.finish_trials_at_their_stop(path):
+            lines = guards.repair_deleted_checkpoints(path)
+            if raised is not None:
+                lines += guards.extend_trials(path, raised)
+                # the next --resume compares against the raised count
+                write_experiment_yaml(str(path.parent), path.parent, path.name, experiment.raw)
+            for line in lines + guards.finish_trials_at_their_stop(path):
                 print(f"coopmarl tune --resume: {line}", file=sys.stderr)
         else:  # remote: the lock is this machine's only (guards.lock_experiment needs a local directory)
             name = path.rstrip("/").rpartition("/")[2]
