@@ -137,3 +137,26 @@ def test_resume_without_a_name_never_picks_a_replay_directory(tmp_path):
     experiment = load_experiment(cfg)
     with pytest.raises(ConfigError, match=r"quick-20260101-000000'"):
         resume_dir(experiment, "")
+
+
+def test_resume_refuses_more_iterations_under_a_scheduler_that_laid_out_the_old_count(tmp_path):
+    """ASHA's rungs (and PBT's perturbations) were placed over the original training.iterations: raising it on
+    resume is refused naming the key and the scheduler; under fifo it is the only edit allowed, and any other
+    edit beside it is still named."""
+    import rllib_ext.training  # noqa: F401  (registers the training sections)
+    from rllib_ext.experiment import load_experiment
+    from rllib_ext.guards import check_resume_config
+
+    exp_dir = tmp_path / "exp"
+    exp_dir.mkdir()
+    asha = REPO / "tune_configs/maintenance/asha_lr_entropy.yaml"
+    (exp_dir / "coopmarl_experiment.yaml").write_text(yaml.safe_dump(load_experiment(asha, []).raw))
+    assert check_resume_config(exp_dir, load_experiment(asha, [])) is None
+    with pytest.raises(ConfigError, match=r"training.iterations \(\d+ -> 500\) with tune.scheduler 'asha'"):
+        check_resume_config(exp_dir, load_experiment(asha, ["training.iterations=500"]))
+
+    fifo = _config(tmp_path, name="fifo", iterations=3)
+    (exp_dir / "coopmarl_experiment.yaml").write_text(yaml.safe_dump(load_experiment(fifo, []).raw))
+    assert check_resume_config(exp_dir, load_experiment(fifo, ["training.iterations=9"])) == 9
+    with pytest.raises(ConfigError, match=r"algorithm.actor_lr \(0.001 -> 0.5\)"):
+        check_resume_config(exp_dir, load_experiment(fifo, ["training.iterations=9", "algorithm.actor_lr=0.5"]))

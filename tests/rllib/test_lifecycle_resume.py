@@ -202,3 +202,44 @@ def test_a_trial_saved_as_running_after_its_last_checkpoint_is_not_trained_again
     summary = json.loads(out.stdout.strip().splitlines()[-1])
     assert summary["trials"] == 1 and summary["failed_trials"] == 0
     assert summary["latest_checkpoint"] is not None
+
+
+def test_resume_with_more_iterations_trains_a_finished_trial_on_from_its_checkpoint(tmp_path):
+    """``--resume --set training.iterations=N`` (a long run in parts): the finished trial continues from its last
+    checkpoint, so its iteration count, env-step counters and result.json go on where they stopped. The count can
+    only go up, and the stored config follows it, so the next resume compares against the raised count."""
+    raw = {
+        "env": {"name": "maintenance", "config": {"topology": "star"}},
+        "algorithm": {"name": "a2c", "train_batch_size": 200},
+        "model": {"critic": "iac", "actor_hidden": [16, 16], "critic_hidden": [16, 16]},
+        "training": {"iterations": 2, "output_dir": str(tmp_path / "results"), "name": "parts"},
+    }
+    cfg = tmp_path / "parts.yaml"
+    cfg.write_text(yaml.safe_dump(raw))
+    first = tune(cfg)
+    assert first.returncode == 0, first.stderr[-3000:]
+    exp_dir = tmp_path / "results" / "parts"
+    (trial_dir,) = (p.parent for p in exp_dir.glob("*/params.json"))
+    before = (trial_dir / "result.json").read_text().splitlines()
+
+    out = tune(cfg, "--resume", "--set", "training.iterations=4")
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert f"{trial_dir.name}: finished at iteration 2, trains on to training.iterations 4" in out.stderr
+    rows = trial_rows(trial_dir)
+    assert (trial_dir / "result.json").read_text().splitlines()[:2] == before  # the first part's rows are kept
+    assert [r["training_iteration"] for r in rows] == [1, 2, 3, 4]
+    assert [r["iterations_since_restore"] for r in rows] == [1, 2, 1, 2]  # restored, not started over
+    assert [r["num_env_steps_sampled_lifetime"] for r in rows] == [200, 400, 600, 800]
+    summary = json.loads(out.stdout.strip().splitlines()[-1])
+    assert summary["metrics"]["training_iteration"] == 4 and summary["failed_trials"] == 0
+    assert yaml.safe_load((exp_dir / "coopmarl_experiment.yaml").read_text())["training"]["iterations"] == 4
+    assert json.loads((trial_dir / "params.json").read_text())["coopmarl_experiment"]["training"]["iterations"] == 4
+
+    again = tune(cfg, "--resume", "--set", "training.iterations=4")  # nothing left to train
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert len(trial_rows(trial_dir)) == 4 and "trains on" not in again.stderr
+
+    shorter = tune(cfg, "--resume", "--set", "training.iterations=3")
+    assert shorter.returncode == 2
+    assert "training.iterations (4 -> 3): a resumed experiment can train longer, not shorter" in shorter.stderr
+    assert "Traceback" not in shorter.stderr and len(trial_rows(trial_dir)) == 4
