@@ -50,7 +50,8 @@ def trial_dir(run: Path) -> Path:
 
 def read_curve(trial: Path) -> dict[str, np.ndarray]:
     rows = [json.loads(line) for line in (trial / "result.json").read_text().splitlines() if line.strip()]
-    ws = np.cumsum([r["env_runners"].get("warehouse_steps_sampled", 0.0) for r in rows])
+    # a sum over the episodes that ended in the iteration: missing (or nan) where none did
+    ws = np.nancumsum([r["env_runners"].get("warehouse_steps_sampled", np.nan) for r in rows], dtype=float)
     return {
         "iteration": np.array([r["training_iteration"] for r in rows]),
         "time_s": np.array([r["time_total_s"] for r in rows]),

@@ -9,7 +9,8 @@ Three steps, each one command::
     # 2. FM and PDM on the same episodes (per episode)
     .venv/bin/python benchmarks/warehouse_thesis_table.py baselines tune_configs/warehouse/thesis.yaml \\
         --episodes 50 --out docs/results/warehouse/thesis_fast
-    # 3. the table of docs/results/warehouse.md (between its thesis-fast markers) from those files
+    # 3. the tables of docs/results/warehouse.md (between its thesis-fast markers) from those files, and
+    #    the picker-similarity heatmaps (thesis Fig. 4.7-4.8) as OUT/similarity.png
     .venv/bin/python benchmarks/warehouse_thesis_table.py report docs/results/warehouse/thesis_fast [--check]
 
 ``RUN_DIR`` is a ``coopmarl train`` experiment directory (its latest checkpoint is evaluated and exported,
@@ -17,7 +18,9 @@ actor-only, to ``OUT/artefacts/<run>/``). Evaluation
 episodes are ``episode_seeds(--seed, --episodes)``, the seeds of ``coopmarl evaluate`` and ``coopmarl
 baseline``. ``sampled`` draws each action from the policy (one torch generator seeded by ``--seed``),
 ``greedy`` takes the argmax. A run's file is written when its evaluation ends, so an interrupted collect
-keeps the runs already done. ``report --check`` exits 1 when the page disagrees with the files.
+keeps the runs already done. Each evaluation episode also records each picker's order lines per sector
+(``<mode>_picker_sector_counts``, ``[pickers][sectors]`` per episode), which the similarity heatmaps sum.
+``report --check`` exits 1 when the page disagrees with the files (the PNG is not compared).
 """
 
 from __future__ import annotations
@@ -69,6 +72,7 @@ def cmd_collect(args) -> None:
 
     import rllib_ext.training  # noqa: F401  (registers the domains)
     from envs.common.stats import episode_seeds
+    from envs.warehouse import sector_vectors
     from envs.warehouse.hierarchy import WarehouseHierarchy
     from rllib_ext.checkpoints import load_experiment, load_module
     from rllib_ext.export import export
@@ -113,12 +117,14 @@ def cmd_collect(args) -> None:
         }
         for mode in args.modes:
             policy = ModulesPolicy(modules, explore=mode == "sampled", seed=args.seed)
-            t0, per_episode = time.perf_counter(), []
+            t0, per_episode, counts = time.perf_counter(), [], []
             for k, s in enumerate(seeds):
                 run_episode(env, policy, s)
                 per_episode.append(env.core.metrics())
+                counts.append(sector_vectors(env.core, env.core.completion_counts()).astype(int).tolist())
                 print(f"{record['run']} {mode}: episode {k + 1}/{len(seeds)}", file=sys.stderr, flush=True)
             record[mode] = per_episode
+            record[f"{mode}_picker_sector_counts"] = counts
             record[f"{mode}_wall_s"] = time.perf_counter() - t0
         # the evaluated actors, actor-only (a test replays greedy episodes from them without Ray)
         art = out / "artefacts" / record["run"]
@@ -136,7 +142,7 @@ def cmd_baselines(args) -> None:
 
     from envs.common.config import from_mapping
     from envs.common.stats import episode_seeds
-    from envs.warehouse import WarehouseConfig, run_baseline
+    from envs.warehouse import WarehouseConfig, completion_vectors, run_baseline
 
     data = yaml.safe_load(Path(args.config).read_text())
     config = from_mapping(WarehouseConfig, data["env"]["config"], prefix="env.config")
@@ -144,6 +150,7 @@ def cmd_baselines(args) -> None:
     record = {"config": args.config, "evaluation_seed": args.seed}
     for h in ("pdm", "fm"):
         record[h] = run_baseline(config, h, seeds)
+        record[f"{h}_picker_sector_counts"] = [completion_vectors(config, h, [s]).tolist() for s in seeds]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "baselines.json").write_text(json.dumps(record, indent=1) + "\n")
@@ -154,10 +161,71 @@ def _cells(per_episode: list[dict]) -> list[str]:
     return [f"{np.mean([m[c] for m in per_episode]):.2f} ± {ci95([m[c] for m in per_episode]):.2f}" for c in COLUMNS]
 
 
-def tables(raw: Path) -> str:
+def _load(raw: Path) -> tuple[dict, list[dict]]:
     base = json.loads((raw / "baselines.json").read_text())
     runs = [json.loads(p.read_text()) for p in sorted(raw.glob("*.json")) if p.name != "baselines.json"]
     runs.sort(key=lambda r: (r["method"], r["training_seed"]))
+    return base, runs
+
+
+def similarities(raw: Path, mode: str = "sampled") -> dict[str, np.ndarray]:
+    """Name -> the pickers' pairwise cosine similarity of their order lines per sector, summed over the
+    evaluation episodes (thesis Fig. 4.7-4.8), for every run in ``mode`` that recorded them, then PDM and FM."""
+    from envs.warehouse import cosine_similarity
+
+    base, runs = _load(raw)
+    key = f"{mode}_picker_sector_counts"
+    sims = {
+        f"{r['method']} seed {r['training_seed']} ({mode})": cosine_similarity(np.sum(r[key], axis=0))
+        for r in runs
+        if key in r
+    }
+    for h in ("pdm", "fm"):
+        if f"{h}_picker_sector_counts" in base:
+            sims[h.upper()] = cosine_similarity(np.sum(base[f"{h}_picker_sector_counts"], axis=0))
+    return sims
+
+
+def _similarity_table(raw: Path) -> list[str]:
+    from rllib_ext.warehouse.evaluation import mean_off_diagonal
+
+    rows = {}
+    for mode in ("sampled", "greedy"):
+        for name, sim in similarities(raw, mode).items():
+            rows.setdefault(name.replace(f" ({mode})", ""), {})[mode] = mean_off_diagonal(sim)
+    if not rows:
+        return []
+    lines = [
+        "",
+        "Picker similarity (thesis Fig. 4.7-4.8): the mean off-diagonal cosine similarity of the pickers' order "
+        "lines per sector over the evaluation episodes; 0 is disjoint zones, 1 is every picker everywhere alike. "
+        "Heatmaps: `warehouse/thesis_fast/similarity.png`.",
+        "",
+        "| policy | sampled | greedy |",
+        "|---|---|---|",
+    ]
+    for name, by_mode in rows.items():
+        cells = [f"{by_mode[m]:.3f}" if m in by_mode else "" for m in ("sampled", "greedy")]
+        if name in ("PDM", "FM"):
+            cells = [cells[0], "(same)"]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def save_figure(raw: Path) -> Path | None:
+    """``raw/similarity.png``: the sampled runs' heatmaps beside PDM's and FM's (None: nothing recorded)."""
+    from envs.warehouse.render import save_similarity_figure
+
+    sims = similarities(raw)
+    if len(sims) <= 2:
+        return None
+    path = raw / "similarity.png"
+    save_similarity_figure(sims, str(path), columns=4)
+    return path
+
+
+def tables(raw: Path) -> str:
+    base, runs = _load(raw)
     pdm = float(np.mean([m["picker_pick_rate"] for m in base["pdm"]]))
     fm = float(np.mean([m["picker_pick_rate"] for m in base["fm"]]))
     n_eval = len(base["pdm"])
@@ -216,6 +284,7 @@ def tables(raw: Path) -> str:
                 f"{', '.join(format(r['episodes_trained'], '.0f') for r in group)} | "
                 f"{', '.join(format(r['training_wall_s'], '.0f') for r in group)} |"
             )
+    lines += _similarity_table(raw)
     return "\n".join(lines) + "\n"
 
 
@@ -233,6 +302,9 @@ def cmd_report(args) -> int:
         return 0
     PAGE.write_text(new)
     print(f"wrote {PAGE}")
+    figure = save_figure(Path(args.raw))
+    if figure is not None:
+        print(f"wrote {figure}")
     return 0
 
 

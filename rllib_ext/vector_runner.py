@@ -333,7 +333,7 @@ class VectorEnvRunner(SingleAgentEnvRunner):
         # the mean over this iteration's episodes, as the domains' callbacks report them on the stock path
         for name, values in info_sums.items():
             for value in values:
-                self.metrics.log_value(name, value, reduce="mean", clear_on_reduce=True)
+                self.metrics.log_value(name, value, reduce="mean")
         self.metrics.log_value(WEIGHTS_SEQ_NO, self._weights_seq_no, window=1)
         self._increase_sampled_metrics(steps, episodes_done)
         self.num_env_steps_sampled_lifetime += steps

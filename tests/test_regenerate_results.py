@@ -165,11 +165,12 @@ def test_regenerate_warehouse_thesis_fast_table_from_raw_data():
 def test_committed_warehouse_actors_reproduce_their_greedy_episodes():
     """The thesis-preset HSNAC rows are what the committed actors do: each run's actors, rebuilt from their plain
     tensors without Ray (``coopmarl infer --weights-only``'s code path), replay its first greedy evaluation episode
-    with the metrics recorded in its raw file."""
+    with the metrics (and, where recorded, the pickers' order lines per sector) in its raw file."""
     import json
 
     from envs.common.config import from_mapping
     from envs.common.stats import episode_seeds
+    from envs.warehouse import sector_vectors
     from envs.warehouse.core import WarehouseConfig
     from envs.warehouse.hierarchy import HierarchyConfig, WarehouseHierarchy
     from rllib_ext.warehouse.deploy import ExportedWarehousePolicy, run_episode
@@ -188,3 +189,6 @@ def test_committed_warehouse_actors_reproduce_their_greedy_episodes():
         seed = episode_seeds(run["evaluation_seed"], len(run["greedy"]))[0]
         run_episode(view, policy, seed)
         assert view.core.metrics() == run["greedy"][0], run["run"]
+        if "greedy_picker_sector_counts" in run:  # the heatmaps' raw data is this episode's too
+            counts = sector_vectors(view.core, view.core.completion_counts())
+            assert counts.tolist() == run["greedy_picker_sector_counts"][0], run["run"]

@@ -25,6 +25,7 @@ from envs.warehouse.evaluation import (
     plot_baseline,
     run_baseline,
     run_episode,
+    sector_vectors,
 )
 from envs.warehouse.features import ACTION_FEATURES, SECTOR_FEATURES, WarehouseFeatures
 from envs.warehouse.heuristics import (
@@ -70,6 +71,7 @@ __all__ = [
     "run_episode",
     "plot_baseline",
     "completion_vectors",
+    "sector_vectors",
     "cosine_similarity",
     "HEURISTICS",
     "ALIASES",

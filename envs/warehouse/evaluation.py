@@ -70,9 +70,14 @@ def completion_vectors(config: WarehouseConfig, policy: str, seeds: Sequence[int
         return total
     if by != "sector":
         raise ValueError(f"by: {by!r} is not 'sector' or 'location'")
+    return sector_vectors(core, total)
+
+
+def sector_vectors(core: WarehouseCore, counts: np.ndarray) -> np.ndarray:
+    """``[P, S]``: per-location completion counts ``[P, items]`` (``core.completion_counts()``) binned by sector."""
     sectors = core.layout.sector[: core.n_items]
     out = np.zeros((core.P, int(sectors.max()) + 1), dtype=np.int64)
-    np.add.at(out, (slice(None), sectors), total)
+    np.add.at(out, (slice(None), sectors), counts)
     return out
 
 

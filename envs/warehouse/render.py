@@ -131,14 +131,17 @@ def draw_episode_figure(core, snapshot: dict, sim: np.ndarray, policy: str, metr
     fig.savefig(path)
 
 
-def save_similarity_figure(sims: dict[str, np.ndarray], path: str) -> None:
-    """Side-by-side similarity heatmaps, e.g. ``{"PDM": ..., "FM": ...}`` (thesis Fig. 4.7)."""
+def save_similarity_figure(sims: dict[str, np.ndarray], path: str, columns: int | None = None) -> None:
+    """Similarity heatmaps side by side, e.g. ``{"PDM": ..., "FM": ...}`` (thesis Fig. 4.7), ``columns`` per row
+    (default: all in one row)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(5.5 * len(sims), 4.8), dpi=110)
+    cols = min(columns or len(sims), len(sims))
+    rows = -(-len(sims) // cols)
+    fig = Figure(figsize=(5.5 * cols, 4.8 * rows), dpi=110)
     FigureCanvasAgg(fig)
     for k, (name, sim) in enumerate(sims.items()):
-        draw_similarity(fig.add_subplot(1, len(sims), k + 1), sim, name)
+        draw_similarity(fig.add_subplot(rows, cols, k + 1), sim, name)
     fig.tight_layout()
     fig.savefig(path)

@@ -24,4 +24,4 @@ class MaintenanceMetrics(RLlibCallback):
             return
         for name in MAINTENANCE_METRICS:
             if name in info:
-                metrics_logger.log_value(name, float(info[name]), reduce="mean", clear_on_reduce=True)
+                metrics_logger.log_value(name, float(info[name]), reduce="mean")

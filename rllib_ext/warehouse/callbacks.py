@@ -19,8 +19,6 @@ class WarehouseMetrics(RLlibCallback):
             return
         for name in EPISODE_METRICS:
             if name in info:
-                metrics_logger.log_value(name, float(info[name]), reduce="mean", clear_on_reduce=True)
+                metrics_logger.log_value(name, float(info[name]), reduce="mean")
         if "warehouse_steps" in info:
-            metrics_logger.log_value(
-                "warehouse_steps_sampled", float(info["warehouse_steps"]), reduce="sum", clear_on_reduce=True
-            )
+            metrics_logger.log_value("warehouse_steps_sampled", float(info["warehouse_steps"]), reduce="sum")

@@ -11,7 +11,7 @@ import torch
 from ray.rllib.core.columns import Columns
 
 from envs.common.stats import episode_seeds, summarise
-from envs.warehouse import completion_vectors, cosine_similarity, run_baseline
+from envs.warehouse import completion_vectors, cosine_similarity, run_baseline, sector_vectors
 from envs.warehouse.hierarchy import WarehouseHierarchy
 from envs.warehouse.render import save_similarity_figure
 from rllib_ext.checkpoints import load_module
@@ -43,14 +43,6 @@ class ModulesPolicy:
                 choice = logits.argmax(-1)
             actions.update(zip(agents, choice.tolist()))
         return actions
-
-
-def sector_vectors(core, counts: np.ndarray) -> np.ndarray:
-    """``[P, S]`` completion counts binned by sector (thesis Fig. 4.7-4.8)."""
-    sectors = core.layout.sector[: core.n_items]
-    out = np.zeros((core.P, int(sectors.max()) + 1))
-    np.add.at(out, (slice(None), sectors), counts)
-    return out
 
 
 def mean_off_diagonal(sim: np.ndarray) -> float:
