@@ -130,6 +130,85 @@ MAX_EPISODE_LENGTH = 1_000_000
 MAX_CONFIG_BYTES = 2 * 1024**3
 
 
+#: Topologies a :class:`NetworkFamily` draws from (``custom`` networks are given, not drawn).
+FAMILY_TOPOLOGIES = ("complete", "star", "tree")
+#: Largest network a family may draw (the per-agent view pays Python per asset per step).
+MAX_FAMILY_ASSETS = 1_000
+
+
+@dataclass(frozen=True)
+class NetworkFamily:
+    """A distribution of networks (issue 19): the per-agent view draws each episode's network from it.
+
+    An episode's network has a topology drawn uniformly from ``topologies``, ``num_assets`` uniform
+    in ``[min_assets, max_assets]``, a tree's ``branching`` uniform from ``branching``, and
+    ``crew_limit = max(1, round(num_assets * crews_per_asset))`` (the thesis's 2 crews per 9 assets by
+    default). Every other simulator setting is the enclosing :class:`MaintenanceConfig`'s.
+    """
+
+    topologies: tuple[str, ...] = ("tree", "star")
+    """Drawn uniformly per episode; each of ``complete``, ``star``, ``tree``."""
+    min_assets: int = 5
+    """Smallest network drawn (at least 2: a star needs a router and a base station)."""
+    max_assets: int = 50
+    """Largest network drawn (at most :data:`MAX_FAMILY_ASSETS`)."""
+    branching: tuple[int, ...] = (2, 4, 8)
+    """A tree's children per non-leaf asset, drawn uniformly per tree."""
+    crews_per_asset: float = 2 / 9
+    """Crews per asset; the drawn network's ``crew_limit`` is this times its size, rounded, at least 1."""
+
+    def __post_init__(self) -> None:
+        require(len(self.topologies) >= 1, "family.topologies", list(self.topologies), "must name a topology")
+        for name in self.topologies:
+            require(name in FAMILY_TOPOLOGIES, "family.topologies", name, f"must be one of {list(FAMILY_TOPOLOGIES)}")
+        require(
+            2 <= self.min_assets <= MAX_FAMILY_ASSETS,
+            "family.min_assets",
+            self.min_assets,
+            f"must be in [2, {MAX_FAMILY_ASSETS}]",
+        )
+        require(
+            self.min_assets <= self.max_assets <= MAX_FAMILY_ASSETS,
+            "family.max_assets",
+            self.max_assets,
+            f"must be in [family.min_assets ({self.min_assets}), {MAX_FAMILY_ASSETS}]",
+        )
+        require(len(self.branching) >= 1, "family.branching", list(self.branching), "must give a branching")
+        for b in self.branching:
+            require(1 <= b <= MAX_FAMILY_ASSETS, "family.branching", b, f"must be in [1, {MAX_FAMILY_ASSETS}]")
+        require(
+            0 < self.crews_per_asset <= 1, "family.crews_per_asset", self.crews_per_asset, "must be in (0, 1]"
+        )
+
+    def network(self, base: MaintenanceConfig, topology: str, num_assets: int, branching: int = 8):
+        """``base`` as one network of the family: its topology, size, branching and crews set, no family."""
+        from dataclasses import replace
+
+        return replace(
+            base,
+            family=None,
+            topology=topology,
+            num_assets=int(num_assets),
+            branching=int(branching) if topology == "tree" else 8,
+            crew_limit=max(1, round(num_assets * self.crews_per_asset)),
+        )
+
+    def draw(self, base: MaintenanceConfig, rng: np.random.Generator) -> MaintenanceConfig:
+        """One network of the family (:meth:`network`), drawn with ``rng``."""
+        topology = self.topologies[int(rng.integers(len(self.topologies)))]
+        n = int(rng.integers(self.min_assets, self.max_assets + 1))
+        branching = self.branching[int(rng.integers(len(self.branching)))]
+        return self.network(base, topology, n, branching)
+
+    def largest(self, base: MaintenanceConfig) -> MaintenanceConfig:
+        """The family's largest network of its first topology (what fixes the spaces and the example input)."""
+        return self.network(base, self.topologies[0], self.max_assets, self.branching[0])
+
+
+#: The fields a :class:`NetworkFamily` sets per episode; with ``family`` they must keep their defaults.
+FAMILY_FIELDS = ("topology", "num_assets", "branching", "crew_limit", "dependencies", "network_edges", "service_assets")
+
+
 @dataclass(frozen=True)
 class MaintenanceConfig:
     """Configuration of the network maintenance simulator.
@@ -192,8 +271,31 @@ class MaintenanceConfig:
     """Charge requested-but-unserved visits (the scheduled cost) as well."""
     include_asset_id: bool = True
     """Append a one-hot asset id to each observation (for shared parameters)."""
+    family: Optional[NetworkFamily] = None
+    """Train on a family of networks (issue 19): the per-agent view draws each episode's network from
+    it (:class:`NetworkFamily`), and the fields it draws (:data:`FAMILY_FIELDS`) keep their defaults
+    here. Needs ``include_asset_id: false`` (an id's width is the network's size). A simulator runs one
+    network: :class:`MaintenanceCore` refuses a config with a family."""
 
     def __post_init__(self) -> None:
+        if self.family is not None:
+            import dataclasses
+
+            require(
+                not self.include_asset_id,
+                "include_asset_id",
+                self.include_asset_id,
+                "must be false with a family (the one-hot id's width is the drawn network's size)",
+            )
+            defaults = {f.name: f.default for f in dataclasses.fields(MaintenanceConfig)}
+            for name in FAMILY_FIELDS:
+                require(
+                    getattr(self, name) == defaults[name],
+                    name,
+                    getattr(self, name),
+                    "is drawn per episode by family (set family.topologies, min_assets, max_assets, branching, "
+                    "crews_per_asset instead)",
+                )
         require(1 <= self.num_assets <= MAX_ASSETS, "num_assets", self.num_assets, f"must be in [1, {MAX_ASSETS}]")
         if self.topology == "star":
             require(self.num_assets >= 2, "num_assets", self.num_assets, "must be >= 2 for a star")
@@ -418,6 +520,11 @@ class MaintenanceCore:
     def __init__(self, config: MaintenanceConfig | None = None):
         self.config = config or MaintenanceConfig()
         c = self.config
+        if c.family is not None:
+            raise ConfigError(
+                "family: a simulator runs one network; the per-agent view (MaintenanceAgentView) draws one per "
+                "episode, or take one with config.family.draw(config, rng)"
+            )
         self.num_assets = c.num_assets
         self.graphs = build_graphs(c)
         self._costs = np.asarray(c.action_costs, dtype=np.float64)

@@ -24,6 +24,15 @@ Episode end            all agents truncated after ``episode_length`` steps;
 Infos                  ``{}`` per agent; on the last step every agent's info
                        holds the episode metrics of
                        :class:`envs.maintenance.evaluation.EpisodeRecorder`
+A family of networks   with ``config.family`` (:class:`~envs.maintenance.core.NetworkFamily`)
+                       each reset draws the episode's network from the seed
+                       stream (then the core's seed); ``possible_agents`` are
+                       the family's largest network's, ``agents`` the drawn
+                       one's; observations are ``Dict(obs=Box(F))`` (no
+                       ``state``: its shape would change per episode, so only
+                       local critics train on a family) or the plain row with
+                       ``local_only``; the reward is also divided by the
+                       drawn network's size, so every size weighs alike
 =====================  ======================================================
 
 Joint view, :class:`MaintenanceJointView` (a gymnasium ``Env``): the whole
@@ -100,22 +109,24 @@ class MaintenanceAgentView(ParallelEnv):
         """Multiplies the reward handed out (learning only; the metrics are unscaled)."""
         self.local_only = bool(local_only)
         """Observations are the plain local row ``[F]`` (no global state), e.g. for stock RLlib modules."""
-        self.core = MaintenanceCore(self.config)
-        n, f = self.config.num_assets, self.core.obs_dim
+        self.family = self.config.family
+        """The :class:`NetworkFamily` each episode's network is drawn from (None: the one network of ``config``)."""
+        self.network = self.family.largest(self.config) if self.family is not None else self.config
+        """The current episode's network (with a family: the one drawn at the last reset, the largest before)."""
+        self.core = MaintenanceCore(self.network)
+        self._cores: dict[MaintenanceConfig, MaintenanceCore] = {self.network: self.core}
+        n, f = self.network.num_assets, self.core.obs_dim
         self.possible_agents = agent_ids(n)
         self.agents: list[str] = []
+        self._live = self.possible_agents
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         local = spaces.Box(-np.inf, np.inf, (f,), np.float32)
-        space = (
-            local
-            if self.local_only
-            else spaces.Dict(
-                {
-                    "obs": local,
-                    "state": spaces.Box(-np.inf, np.inf, (n, f), np.float32),
-                }
-            )
-        )
+        if self.local_only:
+            space: spaces.Space = local
+        elif self.family is not None:
+            space = spaces.Dict({"obs": local})
+        else:
+            space = spaces.Dict({"obs": local, "state": spaces.Box(-np.inf, np.inf, (n, f), np.float32)})
         self.observation_spaces = {a: space for a in self.possible_agents}
         act = spaces.Discrete(NUM_ACTIONS)
         self.action_spaces = {a: act for a in self.possible_agents}
@@ -136,11 +147,27 @@ class MaintenanceAgentView(ParallelEnv):
     def reset(self, seed: int | None = None, options: dict | None = None):
         if seed is not None:
             self._seed_rng = np.random.default_rng(seed)
+        if self.family is not None:
+            self._draw_network(int(self._seed_rng.integers(_SEED_BOUND)))
         self.episode_seed = int(self._seed_rng.integers(_SEED_BOUND))
         self.core.reset(self.episode_seed)
         self.recorder = EpisodeRecorder(self.core)
-        self.agents = list(self.possible_agents)
+        self.agents = list(self._live)
         return self._observations(), {a: {} for a in self.agents}
+
+    #: Simulators kept for the family's networks drawn so far (the oldest is dropped beyond this).
+    MAX_CACHED_NETWORKS = 64
+
+    def _draw_network(self, network_seed: int) -> None:
+        assert self.family is not None
+        self.network = self.family.draw(self.config, np.random.default_rng(network_seed))
+        core = self._cores.pop(self.network, None) or MaintenanceCore(self.network)
+        self._cores[self.network] = core  # most recently used last
+        if len(self._cores) > self.MAX_CACHED_NETWORKS:
+            self._cores.pop(next(iter(self._cores)))
+        self.core = core
+        self._live = self.possible_agents[: core.num_assets]
+        self._actions = np.zeros(core.num_assets, dtype=np.int64)
 
     def step(self, actions: dict[str, Any]):
         if not self.agents:
@@ -148,8 +175,10 @@ class MaintenanceAgentView(ParallelEnv):
         buf, index = self._actions, self._index
         for agent, action in actions.items():
             i = index.get(agent) if isinstance(agent, str) else None
-            if i is None:
-                raise ValueError(f"actions: unknown agent {agent!r} (agents are asset_0..asset_{len(index) - 1})")
+            if i is None or i >= len(self._live):
+                raise ValueError(
+                    f"actions: unknown agent {agent!r} (this episode's agents are asset_0..asset_{len(self._live) - 1})"
+                )
             buf[i] = _as_action(agent, action)
         if len(actions) != len(self.agents):
             missing = next(a for a in self.agents if a not in actions)
@@ -158,7 +187,9 @@ class MaintenanceAgentView(ParallelEnv):
         raw = core.step(buf)
         self.recorder.record(buf, raw)
         reward = raw * self.reward_scale
-        agents = self.possible_agents
+        agents = self._live
+        if self.family is not None:
+            reward /= len(agents)
         done = core.done
         obs = self._observations()
         rewards = {a: reward for a in agents}
@@ -175,8 +206,10 @@ class MaintenanceAgentView(ParallelEnv):
     def _observations(self):
         state = self.core.obs.copy()
         if self.local_only:
-            return {a: state[i] for i, a in enumerate(self.possible_agents)}
-        return agent_observations(state, self.possible_agents)
+            return {a: state[i] for i, a in enumerate(self._live)}
+        if self.family is not None:
+            return {a: {"obs": state[i]} for i, a in enumerate(self._live)}
+        return agent_observations(state, self._live)
 
     # ------------------------------------------------------------- interface
     def state(self) -> np.ndarray:

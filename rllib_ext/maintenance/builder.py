@@ -55,6 +55,35 @@ def warn_tiny_minibatch(algo, minibatch: int, num_assets: int) -> None:
     )
 
 
+def check_family(model, training) -> None:
+    """ConfigError naming the key that cannot train on ``env.config.family`` (a network drawn per episode).
+
+    Only the per-agent view draws networks, and only what reads one asset's row trains on them: the
+    local actor, the local (IAC) critic. The centralised critics, the joint samples of the vector
+    sampler and the graph and attention actors are laid out over one network's assets.
+    """
+    if training.sampler == "vector" or training.agent_view == "joint":
+        key = "training.sampler: 'vector'" if training.sampler == "vector" else "training.agent_view: 'joint'"
+        raise ConfigError(f"{key}: env.config.family draws a network per episode; only the per-agent view does")
+    if model.critic != "iac":
+        raise ConfigError(
+            f"model.critic: {model.critic!r} reads the whole network's state, whose shape changes with "
+            "env.config.family's draws; train a family with model.critic: iac"
+        )
+    if model.actor != "local":
+        raise ConfigError(
+            f"model.actor: {model.actor!r} is laid out over one network's assets; train a family with "
+            "model.actor: local"
+        )
+
+
+def default_reward_scale(scale: float | None, env_config) -> float:
+    """``algorithm.reward_scale``; by default 1/N, or 1 on a family (its view divides by each draw's N)."""
+    if scale is not None:
+        return scale
+    return 1.0 if env_config.family is not None else 1.0 / env_config.num_assets
+
+
 def model_config(experiment: exp_mod.Experiment) -> dict:
     """The RLModule's ``model_config``: the ``model`` section as a mapping plus the network's static facts.
 
@@ -71,6 +100,8 @@ def build_config(experiment: exp_mod.Experiment):
     vector = training.sampler == "vector"
     # the vector sampler steps joint views (the state stored once per env step) whatever the semantics
     view_key = "training.agent_view: 'joint'" if joint else "training.sampler: 'vector'"
+    if experiment.env.config.family is not None:
+        check_family(model, training)
     if (joint or vector) and model.critic == "iac":
         raise ConfigError(f"{view_key} needs a centralised critic (model.critic maac|convmaac), not iac")
     if joint and model.use_lstm:
@@ -105,7 +136,7 @@ def build_config(experiment: exp_mod.Experiment):
         .environment(
             env_name,
             env_config=to_mapping(env_config)
-            | {"reward_scale": algo.reward_scale if algo.reward_scale is not None else 1.0 / env_config.num_assets},
+            | {"reward_scale": default_reward_scale(algo.reward_scale, env_config)},
         )
         .framework("torch")
         .env_runners(rollout_fragment_length="auto")

@@ -140,6 +140,11 @@ def infer(
     ``weights_only`` no TorchScript either)."""
     if env_config is None:
         env_config = from_mapping(MaintenanceConfig, meta["env"]["config"], prefix="env.config")
+    if env_config.family is not None:
+        raise ConfigError(
+            "env.config.family: a family of networks draws one per episode; infer runs one network: name it "
+            "(coopmarl infer ARTEFACT CONFIG.yaml, or --env ENV_CONFIG, whose env.config has no family)"
+        )
     check_env_matches(meta, env_config)
     policy = ExportedPolicy(out_dir, weights_only=weights_only, num_assets=env_config.num_assets)
     core = MaintenanceCore(env_config)

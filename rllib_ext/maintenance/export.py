@@ -96,9 +96,11 @@ def export(checkpoint: str | Path, experiment, out: Path, onnx: bool | None = No
     flat = FlatActor(actor, needs_state, recurrent, graph).eval()
 
     env_config = experiment.env.config
-    core = MaintenanceCore(env_config)
+    # trained on a family: the example input (and the agent list) is the family's largest network
+    network = env_config.family.largest(env_config) if env_config.family is not None else env_config
+    core = MaintenanceCore(network)
     core.reset(0)
-    n = env_config.num_assets
+    n = network.num_assets
     # the per-agent layout the trained view hands the actor, stacked over agents
     layout = stacked_observations(torch.from_numpy(np.array(core.obs, dtype=np.float32)), torch.broadcast_to)
     example: list[torch.Tensor] = [layout["obs"]]
