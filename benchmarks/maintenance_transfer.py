@@ -11,12 +11,15 @@ preventive and corrective heuristics on the same episode seeds. Crews scale with
 network at the thesis's ratio (2 crews per 9 assets).
 
     .venv/bin/python benchmarks/maintenance_transfer.py run star-9=EXPERIMENT_DIR [tree-100=DIR star-9+graph=DIR ...] [--episodes 50]
+    .venv/bin/python benchmarks/maintenance_transfer.py run --add family=EXPERIMENT_DIR star-9+iac=DIR --episodes 50
     .venv/bin/python benchmarks/maintenance_transfer.py progress tree-1000=EXPERIMENT_DIR [--episodes 10]
     .venv/bin/python benchmarks/maintenance_transfer.py report [--check]
 
 ``run`` writes ``docs/results/maintenance_transfer/raw.json`` (every episode of
 every policy on every target, per training network and seed) and the exported
-actors under ``artefacts/<label>/seed<N>/``; ``progress`` runs every kept checkpoint of a
+actors under ``artefacts/<label>/seed<N>/``; ``run --add`` adds rows to it (new labels only, the same
+test episodes; the rows and heuristics already there are kept as they are). ``family`` labels a sweep
+trained on a family of networks (``env.config.family``, ``transfer_family.yaml``); ``progress`` runs every kept checkpoint of a
 sweep greedily on its training network beside preventive (the training curve of the
 policy that would be deployed; ``progress.json`` and ``progress.png``); ``report`` rewrites
 the tables in ``docs/results/maintenance_transfer.md`` from them (``--check``: exit 1 when the
@@ -78,7 +81,11 @@ def targets() -> dict[str, dict]:
     return out
 
 
-def run(sources: list[tuple[str, Path]], episodes: int) -> None:
+#: The row label of a sweep trained on a family of networks (env.config.family), not on one target.
+FAMILY = "family"
+
+
+def run(sources: list[tuple[str, Path]], episodes: int, add: bool = False) -> None:
     import yaml
 
     from envs.common.config import from_mapping
@@ -89,6 +96,13 @@ def run(sources: list[tuple[str, Path]], episodes: int) -> None:
     from rllib_ext.export import export
     from rllib_ext.maintenance.deploy import ExportedPolicy
 
+    old = json.loads(RAW.read_text()) if add else None
+    if old is not None:
+        if old["episodes_per_policy"] != episodes:
+            raise SystemExit(f"--add: {RAW} has {old['episodes_per_policy']} episodes per policy, not {episodes}")
+        present = sorted({t["row"] for t in old["trials"]} & {label for label, _ in sources})
+        if present:
+            raise SystemExit(f"--add: {RAW} already has the rows {present}; rerun without --add to redo them")
     trials = []
     for label, exp_dir in sources:
         trained_on = network_of(label)
@@ -109,6 +123,7 @@ def run(sources: list[tuple[str, Path]], episodes: int) -> None:
                     "trained_on": trained_on,
                     "row": label,
                     "actor": (setup.get("model") or {}).get("actor", "local"),
+                    "critic": (setup.get("model") or {}).get("critic", "convmaac"),
                     "sampler": (setup.get("training") or {}).get("sampler", "rllib"),
                     "experiment": exp_dir.name,
                     # one training run = an experiment and its grid point without the seed
@@ -126,7 +141,7 @@ def run(sources: list[tuple[str, Path]], episodes: int) -> None:
     seeds = episode_seeds(EVAL_SEED, episodes)
     records, timings = [], {}
     artefacts = {}
-    if (DATA / "artefacts").exists():
+    if (DATA / "artefacts").exists() and old is None:
         shutil.rmtree(DATA / "artefacts")
     for trial in trials:  # committed beside the data: `coopmarl infer` runs them on any id-free network
         art = DATA / "artefacts" / trial["row"] / f"seed{trial['seed']}"
@@ -136,7 +151,9 @@ def run(sources: list[tuple[str, Path]], episodes: int) -> None:
         config = from_mapping(MaintenanceConfig, spec, prefix="env.config")
         core = MaintenanceCore(config)
         start = time.perf_counter()
-        policies = [("preventive", None, None, preventive), ("corrective", None, None, corrective)]
+        policies = (
+            [] if old is not None else [("preventive", None, None, preventive), ("corrective", None, None, corrective)]
+        )
         policies += [
             ("learned", row, s, ExportedPolicy(a, num_assets=config.num_assets)) for (row, s), a in artefacts.items()
         ]
@@ -157,13 +174,22 @@ def run(sources: list[tuple[str, Path]], episodes: int) -> None:
         timings[name] = time.perf_counter() - start
         print(f"{name}: {timings[name]:.1f} s", file=sys.stderr)
     DATA.mkdir(parents=True, exist_ok=True)
+    new_trials = [{**t, "checkpoint": t["checkpoint"].name} for t in trials]
+    if old is not None:  # the rows and heuristics already there, then the added rows
+        if old["targets"] != targets() or old["eval_seed"] != EVAL_SEED:
+            raise SystemExit(f"--add: {RAW} was made on other targets or test episodes; rerun without --add")
+        old["validation"]["networks"].update(validation["networks"])
+        validation = old["validation"]
+        timings = {"first run": old["eval_seconds_per_target"], "added rows": timings}
+        new_trials = old["trials"] + new_trials
+        records = old["records"] + records
     RAW.write_text(
         json.dumps(
             {
                 "episodes_per_policy": episodes,
                 "eval_seed": EVAL_SEED,
                 "targets": targets(),
-                "trials": [{**t, "checkpoint": t["checkpoint"].name} for t in trials],
+                "trials": new_trials,
                 "validation": validation,
                 "eval_seconds_per_target": timings,
                 "machine": f"{platform.machine()} {platform.node()}, 2 cores",
@@ -207,6 +233,8 @@ def choose_on_validation(trials: list[dict]) -> dict:
             for t in mine:
                 t["chosen"] = True
             continue
+        if network_of(label) not in targets():
+            raise SystemExit(f"{label}: several training runs, but no one network to choose between them on")
         config = from_mapping(MaintenanceConfig, targets()[network_of(label)], prefix="env.config")
         core = MaintenanceCore(config)
         prev = [run_episode(core, preventive, s).metrics() for s in seeds]
@@ -275,6 +303,8 @@ def row_title(raw: dict, label: str) -> str:
     """``trained on star-9`` / ``trained on star-9 (graph actor)`` for a row label."""
     actors = {t.get("actor", "local") for t in raw["trials"] if t["row"] == label}
     tag = label.partition("+")[2]
+    if network_of(label) == FAMILY:
+        return "trained on the family (trees and stars of 5-50 assets)" + (f" [{tag}]" if tag else "")
     if "graph" in actors:
         return f"trained on {network_of(label)} (graph actor)"
     return f"trained on {network_of(label)}" + (f" [{tag}]" if tag else "")
@@ -346,7 +376,24 @@ def table(raw: dict) -> str:
             + " |"
         )
     lines += summary_rows(raw, labels, names)
+    lines += family_rows(raw, labels, names)
     return "\n".join(lines) + "\n"
+
+
+def family_rows(raw: dict, labels: list[str], names: list[str], control: str = "star-9+iac") -> list[str]:
+    """For the family row and its control (the same actor, critic and budget on the 9-asset star alone):
+    the difference of their seed-mean availabilities per column, ``family - control``."""
+    if FAMILY not in labels or control not in labels:
+        return []
+
+    def mean(label: str, n: str) -> float:
+        return _mean_ci(pooled(raw, label, n)[0])[0]
+
+    return [
+        f"| {row_title(raw, FAMILY)} minus {row_title(raw, control)} (availability, seed means) | "
+        + " | ".join(f"{mean(FAMILY, n) - mean(control, n):+.4f}" for n in names)
+        + " |"
+    ]
 
 
 def summary_rows(raw: dict, labels: list[str], names: list[str]) -> list[str]:
@@ -570,6 +617,9 @@ def main() -> int:
         "e.g. star-9=results/transfer_star star-9+graph=results/transfer_star_graph",
     )
     p.add_argument("--episodes", type=int, default=20, help="evaluation episodes per policy and target")
+    p.add_argument(
+        "--add", action="store_true", help="add these rows to raw.json (new labels only) instead of redoing it"
+    )
     p = sub.add_parser("progress", help="run every kept checkpoint of a sweep greedily beside preventive")
     p.add_argument("sources", nargs="+", metavar="TRAINED_ON[+TAG]=EXPERIMENT_DIR")
     p.add_argument("--episodes", type=int, default=10, help="test episodes per checkpoint")
@@ -580,10 +630,14 @@ def main() -> int:
         sources = []
         for item in args.sources:
             label, sep, path = item.partition("=")
-            if not sep or network_of(label) not in targets():
-                parser.error(f"{item!r}: give TRAINED_ON[+TAG]=EXPERIMENT_DIR with TRAINED_ON one of {list(targets())}")
+            allowed = [*targets(), FAMILY] if args.command == "run" else list(targets())
+            if not sep or network_of(label) not in allowed:
+                parser.error(f"{item!r}: give TRAINED_ON[+TAG]=EXPERIMENT_DIR with TRAINED_ON one of {allowed}")
             sources.append((label, Path(path)))
-        (run if args.command == "run" else progress)(sources, args.episodes)
+        if args.command == "run":
+            run(sources, args.episodes, add=args.add)
+        else:
+            progress(sources, args.episodes)
         return 0
     return report(args.check)
 
