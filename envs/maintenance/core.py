@@ -63,7 +63,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
-from typing import Literal, Optional
+from typing import Literal, Optional, cast
 
 import numpy as np
 
@@ -187,7 +187,7 @@ class NetworkFamily:
         return replace(
             base,
             family=None,
-            topology=topology,
+            topology=cast(Topology, topology),
             num_assets=int(num_assets),
             branching=int(branching) if topology == "tree" else 8,
             crew_limit=max(1, round(num_assets * self.crews_per_asset)),
