@@ -5,7 +5,8 @@
   released by the kernel when the driver dies, so a SIGKILLed sweep can resume);
 * ``--resume`` refuses a config that differs from the one the experiment started with,
   naming the keys (Tune would resume the original trials and ignore the edits), except a
-  raised ``training.iterations``: the experiment's trials then train on to the new count;
+  changed ``training.iterations``: the experiment's trials then train on to the new count
+  (lowered: only while no trial has passed it);
 * ``--resume`` repairs a saved state that names a checkpoint ``keep_checkpoints`` already
   deleted (a driver killed between the deletion and the next state save).
 """
@@ -65,15 +66,17 @@ def _flat(node: Any, prefix: str = "") -> dict[str, Any]:
     return {prefix: node}
 
 
-#: The one key ``--resume`` lets change: raised, it trains the experiment's trials on (:func:`extend_trials`).
+#: The one key ``--resume`` lets change: the trials then train to the new count (:func:`extend_trials`).
 ITERATIONS_KEY = "training.iterations"
 
 
 def check_resume_config(exp_dir: Path, experiment: exp_mod.Experiment) -> int | None:
     """ConfigError listing the keys where ``experiment`` differs from the config the experiment started with.
 
-    ``training.iterations`` may be raised (with the FIFO scheduler: the others' rungs, populations and
-    logs are laid out over the original count). Returns the new count when it was raised, else None.
+    ``training.iterations`` may change (with the FIFO scheduler: the others' rungs, populations and
+    logs are laid out over the original count): raised, or lowered to no less than the iteration any
+    trial has logged (a long run's planned end brought forward). Returns the new count when it
+    changed, else None.
     """
     from rllib_ext import training as tr
     from rllib_ext import tuning
@@ -92,38 +95,41 @@ def check_resume_config(exp_dir: Path, experiment: exp_mod.Experiment) -> int | 
         before = old.get(ITERATIONS_KEY, tr.TrainingSection().iterations)
         after = tr.sections(experiment)[2].iterations
         scheduler = tuning.tune_section(experiment).scheduler.name
-        if after < before:
+        reached = {d.name: max(_iteration_rows(d), default=0) for d in exp_dir.iterdir() if d.is_dir()}
+        past = {name: it for name, it in reached.items() if it > after}
+        if past:
+            name, it = max(past.items(), key=lambda kv: kv[1])
             raise ConfigError(
-                f"--resume {str(exp_dir)!r}: {ITERATIONS_KEY} ({before!r} -> {after!r}): a resumed experiment "
-                f"can train longer, not shorter; its checkpoints are in {exp_dir}"
+                f"--resume {str(exp_dir)!r}: {ITERATIONS_KEY} ({before!r} -> {after!r}): trial {name} has already "
+                f"trained {it} iterations; a resumed experiment cannot train shorter than it has"
             )
-        if after > before and scheduler != "fifo":
+        if after != before and scheduler != "fifo":
             raise ConfigError(
                 f"--resume {str(exp_dir)!r}: {ITERATIONS_KEY} ({before!r} -> {after!r}) with tune.scheduler "
                 f"{scheduler!r}: only the fifo scheduler's trials can train on (the others lay out their "
                 f"rungs and perturbations over the original count)"
             )
         differ.remove(ITERATIONS_KEY)
-        raised = after if after > before else None
+        raised = after if after != before else None
     if differ:
         shown = ", ".join(f"{k} ({old.get(k)!r} -> {new.get(k)!r})" for k in differ[:5])
         raise ConfigError(
             f"--resume {str(exp_dir)!r}: the config differs from the one this experiment started with "
             f"at {shown}{' ...' if len(differ) > 5 else ''}; a resumed sweep keeps its trials' original "
             f"parameters, so undo the edits (or start a new run under another training.name; "
-            f"only {ITERATIONS_KEY} may be raised)"
+            f"only {ITERATIONS_KEY} may change)"
         )
     return raised
 
 
 def extend_trials(exp_dir: Path, iterations: int) -> list[str]:
-    """Let every trial of the saved state that stops before ``iterations`` train on to it.
+    """Let every trial of the saved state train to ``iterations`` (more, or fewer than it was to).
 
     Its stopping criterion and its config's ``training.iterations`` become ``iterations``, and a
-    finished (TERMINATED) trial is marked PAUSED, so that Tune's resume continues it from its latest
-    checkpoint: its iteration count, env-step counters, optimizer state and ``result.json`` go on
-    where they stopped. Errored and unfinished trials are resumed anyway and only get the new
-    criterion. Run after :func:`repair_deleted_checkpoints` and before
+    finished (TERMINATED) trial that stopped short of it is marked PAUSED, so that Tune's resume
+    continues it from its latest checkpoint: its iteration count, env-step counters, optimizer state
+    and ``result.json`` go on where they stopped. Errored and unfinished trials are resumed anyway
+    and only get the new criterion (:func:`check_resume_config` refused a count below one reached). Run after :func:`repair_deleted_checkpoints` and before
     :func:`finish_trials_at_their_stop`. Local experiment directories only; the state is unpickled,
     as Tune's own restore does.
 
@@ -136,7 +142,7 @@ def _extend_trial(trial: dict[str, Any], meta: dict[str, Any], iterations: int) 
     """:func:`extend_trials` for one trial of the saved state (edited in place); its line, or None."""
     criterion = dict(trial.get("stopping_criterion") or {})
     stop_at = criterion.get("training_iteration")
-    if stop_at is None or stop_at >= iterations:
+    if stop_at is None or stop_at == iterations:
         return None
     criterion["training_iteration"] = iterations
     trial["stopping_criterion"] = criterion
@@ -144,13 +150,13 @@ def _extend_trial(trial: dict[str, Any], meta: dict[str, Any], iterations: int) 
         training = ((trial.get(key) or {}).get("coopmarl_experiment") or {}).get("training")
         if isinstance(training, dict):
             training["iterations"] = iterations
-    finished = trial.get("status") == "TERMINATED"
-    if finished:
-        trial["status"] = "PAUSED"
     reached = int((meta.get("last_result") or {}).get("training_iteration", 0))
+    finished = trial.get("status") == "TERMINATED"
+    if finished and reached < iterations:
+        trial["status"] = "PAUSED"
     name = trial.get("relative_logdir") or trial.get("trial_id")
     state = "finished" if finished else str(trial.get("status", "")).lower()
-    return f"{name}: {state} at iteration {reached}, trains on to {ITERATIONS_KEY} {iterations}"
+    return f"{name}: {state} at iteration {reached}, trains on to {ITERATIONS_KEY} {iterations} (was {stop_at})"
 
 
 def _checkpoint_index(path: Path) -> int:

@@ -377,7 +377,7 @@ def run(
             lines = guards.repair_deleted_checkpoints(path)
             if raised is not None:
                 lines += guards.extend_trials(path, raised)
-                # the next --resume compares against the raised count
+                # the next --resume compares against the new count
                 write_experiment_yaml(str(path.parent), path.parent, path.name, experiment.raw)
             for line in lines + guards.finish_trials_at_their_stop(path):
                 print(f"coopmarl tune --resume: {line}", file=sys.stderr)

@@ -135,8 +135,7 @@ def build_config(experiment: exp_mod.Experiment):
         config_class()
         .environment(
             env_name,
-            env_config=to_mapping(env_config)
-            | {"reward_scale": default_reward_scale(algo.reward_scale, env_config)},
+            env_config=to_mapping(env_config) | {"reward_scale": default_reward_scale(algo.reward_scale, env_config)},
         )
         .framework("torch")
         .env_runners(rollout_fragment_length="auto")

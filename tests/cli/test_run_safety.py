@@ -141,8 +141,8 @@ def test_resume_without_a_name_never_picks_a_replay_directory(tmp_path):
 
 def test_resume_refuses_more_iterations_under_a_scheduler_that_laid_out_the_old_count(tmp_path):
     """ASHA's rungs (and PBT's perturbations) were placed over the original training.iterations: raising it on
-    resume is refused naming the key and the scheduler; under fifo it is the only edit allowed, and any other
-    edit beside it is still named."""
+    resume is refused naming the key and the scheduler; under fifo it is the only edit allowed (lowered, only to
+    what the trials have not passed yet), and any other edit beside it is still named."""
     import rllib_ext.training  # noqa: F401  (registers the training sections)
     from rllib_ext.experiment import load_experiment
     from rllib_ext.guards import check_resume_config
@@ -158,5 +158,12 @@ def test_resume_refuses_more_iterations_under_a_scheduler_that_laid_out_the_old_
     fifo = _config(tmp_path, name="fifo", iterations=3)
     (exp_dir / "coopmarl_experiment.yaml").write_text(yaml.safe_dump(load_experiment(fifo, []).raw))
     assert check_resume_config(exp_dir, load_experiment(fifo, ["training.iterations=9"])) == 9
+    # lowered: allowed down to the most iterations a trial has logged (a planned end brought forward)
+    trial = exp_dir / "A2C_x_00000"
+    trial.mkdir()
+    trial.joinpath("result.json").write_text("".join(json.dumps({"training_iteration": i}) + "\n" for i in (1, 2)))
+    assert check_resume_config(exp_dir, load_experiment(fifo, ["training.iterations=2"])) == 2
+    with pytest.raises(ConfigError, match=r"training.iterations \(3 -> 1\): trial A2C_x_00000 has already trained 2"):
+        check_resume_config(exp_dir, load_experiment(fifo, ["training.iterations=1"]))
     with pytest.raises(ConfigError, match=r"algorithm.actor_lr \(0.001 -> 0.5\)"):
         check_resume_config(exp_dir, load_experiment(fifo, ["training.iterations=9", "algorithm.actor_lr=0.5"]))

@@ -206,8 +206,8 @@ def test_a_trial_saved_as_running_after_its_last_checkpoint_is_not_trained_again
 
 def test_resume_with_more_iterations_trains_a_finished_trial_on_from_its_checkpoint(tmp_path):
     """``--resume --set training.iterations=N`` (a long run in parts): the finished trial continues from its last
-    checkpoint, so its iteration count, env-step counters and result.json go on where they stopped. The count can
-    only go up, and the stored config follows it, so the next resume compares against the raised count."""
+    checkpoint, so its iteration count, env-step counters and result.json go on where they stopped. The count cannot
+    go below what a trial has trained, and the stored config follows it, so the next resume compares against it."""
     raw = {
         "env": {"name": "maintenance", "config": {"topology": "star"}},
         "algorithm": {"name": "a2c", "train_batch_size": 200},
@@ -241,5 +241,5 @@ def test_resume_with_more_iterations_trains_a_finished_trial_on_from_its_checkpo
 
     shorter = tune(cfg, "--resume", "--set", "training.iterations=3")
     assert shorter.returncode == 2
-    assert "training.iterations (4 -> 3): a resumed experiment can train longer, not shorter" in shorter.stderr
+    assert f"training.iterations (4 -> 3): trial {trial_dir.name} has already trained 4 iterations" in shorter.stderr
     assert "Traceback" not in shorter.stderr and len(trial_rows(trial_dir)) == 4
