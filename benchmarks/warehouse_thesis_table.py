@@ -51,7 +51,15 @@ THESIS = {
 
 
 def _curve(trial: Path) -> dict[str, list]:
-    rows = [json.loads(line) for line in (trial / "result.json").read_text().splitlines() if line.strip()]
+    """The training curve, one entry per iteration. A resumed run (``tune --resume``) continues from its
+    latest checkpoint and logs again the iterations after it: the last row of each iteration is kept (the
+    one its later checkpoints descend from)."""
+    by_iteration = {}
+    for line in (trial / "result.json").read_text().splitlines():
+        if line.strip():
+            row = json.loads(line)
+            by_iteration[row["training_iteration"]] = row
+    rows = [by_iteration[i] for i in sorted(by_iteration)]
     runners = [r.get("env_runners", {}) for r in rows]
     return {
         "iteration": [r["training_iteration"] for r in rows],
