@@ -173,18 +173,7 @@ def test_a_trial_saved_as_running_after_its_last_checkpoint_is_not_trained_again
     from ray.tune.execution.experiment_state import _find_newest_experiment_checkpoint
     from ray.tune.utils.serialization import TuneFunctionDecoder, TuneFunctionEncoder
 
-    raw = {
-        "env": {"name": "maintenance", "config": {"topology": "star"}},
-        "algorithm": {"name": "a2c", "train_batch_size": 200},
-        "model": {"critic": "iac", "actor_hidden": [16, 16], "critic_hidden": [16, 16]},
-        "training": {"iterations": 2, "output_dir": str(tmp_path / "results"), "name": "done"},
-    }
-    cfg = tmp_path / "done.yaml"
-    cfg.write_text(yaml.safe_dump(raw))
-    first = tune(cfg)
-    assert first.returncode == 0, first.stderr[-3000:]
-    exp_dir = tmp_path / "results" / "done"
-    (trial_dir,) = (p.parent for p in exp_dir.glob("*/params.json"))
+    cfg, exp_dir, trial_dir = finished_two_iterations(tmp_path, "done")
     before = (trial_dir / "result.json").read_bytes()
     state_file = Path(_find_newest_experiment_checkpoint(str(exp_dir)))
     data = json.loads(state_file.read_text())
@@ -204,22 +193,28 @@ def test_a_trial_saved_as_running_after_its_last_checkpoint_is_not_trained_again
     assert summary["latest_checkpoint"] is not None
 
 
-def test_resume_with_more_iterations_trains_a_finished_trial_on_from_its_checkpoint(tmp_path):
-    """``--resume --set training.iterations=N`` (a long run in parts): the finished trial continues from its last
-    checkpoint, so its iteration count, env-step counters and result.json go on where they stopped. The count cannot
-    go below what a trial has trained, and the stored config follows it, so the next resume compares against it."""
+def finished_two_iterations(tmp_path: Path, name: str) -> tuple[Path, Path, Path]:
+    """A tiny IAC trial trained to its end (2 iterations): its config, experiment and trial directories."""
     raw = {
         "env": {"name": "maintenance", "config": {"topology": "star"}},
         "algorithm": {"name": "a2c", "train_batch_size": 200},
         "model": {"critic": "iac", "actor_hidden": [16, 16], "critic_hidden": [16, 16]},
-        "training": {"iterations": 2, "output_dir": str(tmp_path / "results"), "name": "parts"},
+        "training": {"iterations": 2, "output_dir": str(tmp_path / "results"), "name": name},
     }
-    cfg = tmp_path / "parts.yaml"
+    cfg = tmp_path / f"{name}.yaml"
     cfg.write_text(yaml.safe_dump(raw))
     first = tune(cfg)
     assert first.returncode == 0, first.stderr[-3000:]
-    exp_dir = tmp_path / "results" / "parts"
+    exp_dir = tmp_path / "results" / name
     (trial_dir,) = (p.parent for p in exp_dir.glob("*/params.json"))
+    return cfg, exp_dir, trial_dir
+
+
+def test_resume_with_more_iterations_trains_a_finished_trial_on_from_its_checkpoint(tmp_path):
+    """``--resume --set training.iterations=N`` (a long run in parts): the finished trial continues from its last
+    checkpoint, so its iteration count, env-step counters and result.json go on where they stopped. The count cannot
+    go below what a trial has trained, and the stored config follows it, so the next resume compares against it."""
+    cfg, exp_dir, trial_dir = finished_two_iterations(tmp_path, "parts")
     before = (trial_dir / "result.json").read_text().splitlines()
 
     out = tune(cfg, "--resume", "--set", "training.iterations=4")
