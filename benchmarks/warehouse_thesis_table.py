@@ -10,7 +10,8 @@ Three steps, each one command::
     .venv/bin/python benchmarks/warehouse_thesis_table.py baselines tune_configs/warehouse/thesis.yaml \\
         --episodes 50 --out docs/results/warehouse/thesis_fast
     # 3. the tables of docs/results/warehouse.md (between its thesis-fast markers) from those files, and
-    #    the picker-similarity heatmaps (thesis Fig. 4.7-4.8) as OUT/similarity.png
+    #    the picker-similarity heatmaps (thesis Fig. 4.7-4.8) as OUT/similarity.png and the training
+    #    curves (thesis Fig. 4.6) as OUT/curves.png
     .venv/bin/python benchmarks/warehouse_thesis_table.py report docs/results/warehouse/thesis_fast [--check]
 
 ``RUN_DIR`` is a ``coopmarl train`` experiment directory (its latest checkpoint is evaluated and exported,
@@ -31,6 +32,7 @@ import os
 import shutil
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -232,6 +234,48 @@ def save_figure(raw: Path) -> Path | None:
     return path
 
 
+def save_curves(raw: Path, window: int = 5) -> Path | None:
+    """``raw/curves.png`` (thesis Fig. 4.6): each run's training picker pick rate (sampled episodes, the
+    mean of the last ``window`` iterations that finished one) against warehouse steps and against wall-clock,
+    with PDM's and FM's evaluation means as lines."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    base, runs = _load(raw)
+    if not runs:
+        return None
+    fig = Figure(figsize=(12, 4.5), dpi=110)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, 2, sharey=True)
+    colours = {"HSNAC": "tab:blue", "SNAC": "tab:orange"}
+    for r in runs:
+        c = r["curve"]
+        rate = np.array([np.nan if v is None else v for v in c["picker_pick_rate"]], dtype=float)
+        with warnings.catch_warnings():  # a window where no episode finished stays nan
+            warnings.simplefilter("ignore", RuntimeWarning)
+            smooth = np.array([np.nanmean(rate[max(0, i - window + 1) : i + 1]) for i in range(len(rate))])
+        x_steps = np.asarray(c["warehouse_steps_of_finished_episodes"]) / 1e3
+        x_time = np.asarray(c["time_s"]) / 3600
+        label = f"{r['method']} seed {r['training_seed']}"
+        for ax, x in zip(axes, (x_steps, x_time)):
+            ax.plot(
+                x, smooth, color=colours.get(r["method"], "grey"), alpha=0.55 + 0.15 * r["training_seed"], label=label
+            )
+    for name, colour in (("pdm", "tab:green"), ("fm", "tab:red")):
+        level = float(np.mean([m["picker_pick_rate"] for m in base[name]]))
+        for ax in axes:
+            ax.axhline(level, color=colour, linestyle="--", linewidth=1, label=f"{name.upper()} ({level:.1f})")
+    axes[0].set_xlabel("warehouse steps of finished training episodes (thousands)")
+    axes[1].set_xlabel("training wall-clock (hours, 3 runs sharing 2 cores)")
+    axes[0].set_ylabel(f"picker pick rate (lines/h), sampled, {window}-iteration mean")
+    axes[1].legend(fontsize=7, loc="lower right")
+    fig.suptitle("Thesis preset: training curves of the fast-path runs (thesis Fig. 4.6)")
+    fig.tight_layout()
+    path = raw / "curves.png"
+    fig.savefig(path)
+    return path
+
+
 def tables(raw: Path) -> str:
     base, runs = _load(raw)
     pdm = float(np.mean([m["picker_pick_rate"] for m in base["pdm"]]))
@@ -310,9 +354,9 @@ def cmd_report(args) -> int:
         return 0
     PAGE.write_text(new)
     print(f"wrote {PAGE}")
-    figure = save_figure(Path(args.raw))
-    if figure is not None:
-        print(f"wrote {figure}")
+    for figure in (save_figure(Path(args.raw)), save_curves(Path(args.raw))):
+        if figure is not None:
+            print(f"wrote {figure}")
     return 0
 
 
