@@ -176,7 +176,7 @@ def run(sources: list[tuple[str, Path]], episodes: int, add: bool = False) -> No
     DATA.mkdir(parents=True, exist_ok=True)
     new_trials = [{**t, "checkpoint": t["checkpoint"].name} for t in trials]
     if old is not None:  # the rows and heuristics already there, then the added rows
-        if old["targets"] != targets() or old["eval_seed"] != EVAL_SEED:
+        if old["targets"] != json.loads(json.dumps(targets())) or old["eval_seed"] != EVAL_SEED:
             raise SystemExit(f"--add: {RAW} was made on other targets or test episodes; rerun without --add")
         old["validation"]["networks"].update(validation["networks"])
         validation = old["validation"]
