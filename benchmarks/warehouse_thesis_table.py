@@ -111,7 +111,8 @@ def cmd_collect(args) -> None:
         every = experiment.sections["training"].checkpoint_every
         saved_at = min(curve["iteration"][-1], every * (int(checkpoint.name.split("_")[-1]) + 1))
         record = {
-            "run": Path(run).name,
+            # one file per run and evaluated iteration: a run trained on in parts is evaluated at each
+            "run": f"{Path(run).name}_it{saved_at}",
             "method": model.hierarchy.upper(),
             "training_seed": experiment.sections["training"].seed,
             "target_layout": model.target_layout,
@@ -174,8 +175,17 @@ def _cells(per_episode: list[dict]) -> list[str]:
 def _load(raw: Path) -> tuple[dict, list[dict]]:
     base = json.loads((raw / "baselines.json").read_text())
     runs = [json.loads(p.read_text()) for p in sorted(raw.glob("*.json")) if p.name != "baselines.json"]
-    runs.sort(key=lambda r: (r["method"], r["training_seed"]))
+    runs.sort(key=lambda r: (r["method"], _iteration(r), r["training_seed"]))
     return base, runs
+
+
+def _iteration(r: dict) -> int:
+    """The iteration of the run's evaluated checkpoint."""
+    return int(r.get("checkpoint_iteration", r["iterations"]))
+
+
+def _name(r: dict) -> str:
+    return f"{r['method']} seed {r['training_seed']} ({_iteration(r)} it.)"
 
 
 def similarities(raw: Path, mode: str = "sampled") -> dict[str, np.ndarray]:
@@ -185,11 +195,7 @@ def similarities(raw: Path, mode: str = "sampled") -> dict[str, np.ndarray]:
 
     base, runs = _load(raw)
     key = f"{mode}_picker_sector_counts"
-    sims = {
-        f"{r['method']} seed {r['training_seed']} ({mode})": cosine_similarity(np.sum(r[key], axis=0))
-        for r in runs
-        if key in r
-    }
+    sims = {f"{_name(r)} ({mode})": cosine_similarity(np.sum(r[key], axis=0)) for r in runs if key in r}
     for h in ("pdm", "fm"):
         if f"{h}_picker_sector_counts" in base:
             sims[h.upper()] = cosine_similarity(np.sum(base[f"{h}_picker_sector_counts"], axis=0))
@@ -242,6 +248,8 @@ def save_curves(raw: Path, window: int = 5) -> Path | None:
     from matplotlib.figure import Figure
 
     base, runs = _load(raw)
+    longest = {(r["method"], r["training_seed"]): r for r in runs}  # sorted by iteration: the last is the longest
+    runs = list(longest.values())
     if not runs:
         return None
     fig = Figure(figsize=(12, 4.5), dpi=110)
@@ -296,7 +304,7 @@ def tables(raw: Path) -> str:
             rate = float(np.mean([m["picker_pick_rate"] for m in eps]))
             done = float(np.mean([m["completed"] for m in eps]))
             lines.append(
-                f"| {r['method']} seed {r['training_seed']}, {mode} | "
+                f"| {_name(r)}, {mode} | "
                 + " | ".join(_cells(eps))
                 + f" | {done:.2f} | {rate / pdm - 1:+.1%} | {rate / fm - 1:+.1%} |"
             )
@@ -322,15 +330,16 @@ def tables(raw: Path) -> str:
         "iterations (of the evaluated checkpoint) | episodes trained per seed | training wall-clock per seed (s) |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    for method in sorted({r["method"] for r in runs}):
-        group = [r for r in runs if r["method"] == method]
+    for method, iteration in dict.fromkeys((r["method"], _iteration(r)) for r in runs):
+        group = [r for r in runs if (r["method"], _iteration(r)) == (method, iteration)]
         for mode in ("sampled", "greedy"):
             means = [float(np.mean([m["picker_pick_rate"] for m in r[mode]])) for r in group if mode in r]
             if not means:
                 continue
             mean, std = float(np.mean(means)), float(np.std(means, ddof=1)) if len(means) > 1 else float("nan")
             lines.append(
-                f"| {method}, {mode} | {', '.join(str(r['training_seed']) for r in group)} | {mean:.2f} ± {std:.2f} | "
+                f"| {method} ({iteration} it.), {mode} | {', '.join(str(r['training_seed']) for r in group)} | "
+                f"{mean:.2f} ± {std:.2f} | "
                 f"{mean / pdm - 1:+.1%} | {mean / fm - 1:+.1%} | "
                 f"{', '.join(str(r.get('checkpoint_iteration', r['iterations'])) for r in group)} | "
                 f"{', '.join(format(r['episodes_trained'], '.0f') for r in group)} | "
