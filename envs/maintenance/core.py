@@ -176,9 +176,7 @@ class NetworkFamily:
         require(len(self.branching) >= 1, "family.branching", list(self.branching), "must give a branching")
         for b in self.branching:
             require(1 <= b <= MAX_FAMILY_ASSETS, "family.branching", b, f"must be in [1, {MAX_FAMILY_ASSETS}]")
-        require(
-            0 < self.crews_per_asset <= 1, "family.crews_per_asset", self.crews_per_asset, "must be in (0, 1]"
-        )
+        require(0 < self.crews_per_asset <= 1, "family.crews_per_asset", self.crews_per_asset, "must be in (0, 1]")
 
     def network(self, base: MaintenanceConfig, topology: str, num_assets: int, branching: int = 8):
         """``base`` as one network of the family: its topology, size, branching and crews set, no family."""
