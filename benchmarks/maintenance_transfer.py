@@ -325,6 +325,11 @@ def pooled(raw: dict, label: str, target: str) -> tuple[list[float], list[float]
     return avail, visits
 
 
+def seed_mean(raw: dict, label: str, target: str) -> float:
+    """Row ``label``'s mean over its training seeds of their mean availability on ``target``."""
+    return _mean_ci(pooled(raw, label, target)[0])[0]
+
+
 def table(raw: dict) -> str:
     records = raw["records"]
     names = list(raw["targets"])
@@ -385,13 +390,9 @@ def family_rows(raw: dict, labels: list[str], names: list[str], control: str = "
     the difference of their seed-mean availabilities per column, ``family - control``."""
     if FAMILY not in labels or control not in labels:
         return []
-
-    def mean(label: str, n: str) -> float:
-        return _mean_ci(pooled(raw, label, n)[0])[0]
-
     return [
         f"| {row_title(raw, FAMILY)} minus {row_title(raw, control)} (availability, seed means) | "
-        + " | ".join(f"{mean(FAMILY, n) - mean(control, n):+.4f}" for n in names)
+        + " | ".join(f"{seed_mean(raw, FAMILY, n) - seed_mean(raw, control, n):+.4f}" for n in names)
         + " |"
     ]
 
@@ -401,13 +402,9 @@ def summary_rows(raw: dict, labels: list[str], names: list[str]) -> list[str]:
     one), and for each graph-actor row the share of the gap between the local actor trained on the
     same network and that reference which the graph actor closes: ``(graph - local) / (target - local)``
     on seed-mean availability (- where there is no reference or no gap)."""
-
-    def mean(label: str, n: str) -> float:
-        return _mean_ci(pooled(raw, label, n)[0])[0]
-
     lines = [
         "| trained on the column's network (the target-trained reference) | "
-        + " | ".join(f"{mean(n, n):.4f}" if n in labels else "–" for n in names)
+        + " | ".join(f"{seed_mean(raw, n, n):.4f}" if n in labels else "–" for n in names)
         + " |"
     ]
     for label in labels:
@@ -421,8 +418,10 @@ def summary_rows(raw: dict, labels: list[str], names: list[str]) -> list[str]:
             if n not in labels or n == local:
                 cells.append("–")
                 continue
-            gap = mean(n, n) - mean(local, n)
-            cells.append(f"{(mean(label, n) - mean(local, n)) / gap:+.2f}" if gap > 0 else "– (no gap)")
+            gap = seed_mean(raw, n, n) - seed_mean(raw, local, n)
+            cells.append(
+                f"{(seed_mean(raw, label, n) - seed_mean(raw, local, n)) / gap:+.2f}" if gap > 0 else "– (no gap)"
+            )
         lines.append(
             f"| {row_title(raw, label)}: share of the gap from the local actor trained on {local} to the "
             f"target-trained reference that it closes | " + " | ".join(cells) + " |"

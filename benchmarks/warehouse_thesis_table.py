@@ -56,11 +56,9 @@ def _curve(trial: Path) -> dict[str, list]:
     """The training curve, one entry per iteration. A resumed run (``tune --resume``) continues from its
     latest checkpoint and logs again the iterations after it: the last row of each iteration is kept (the
     one its later checkpoints descend from)."""
-    by_iteration = {}
-    for line in (trial / "result.json").read_text().splitlines():
-        if line.strip():
-            row = json.loads(line)
-            by_iteration[row["training_iteration"]] = row
+    from rllib_ext.guards import iteration_rows
+
+    by_iteration = iteration_rows(trial)
     rows = [by_iteration[i] for i in sorted(by_iteration)]
     runners = [r.get("env_runners", {}) for r in rows]
     return {
@@ -188,12 +186,11 @@ def _name(r: dict) -> str:
     return f"{r['method']} seed {r['training_seed']} ({_iteration(r)} it.)"
 
 
-def similarities(raw: Path, mode: str = "sampled") -> dict[str, np.ndarray]:
+def similarities(base: dict, runs: list[dict], mode: str = "sampled") -> dict[str, np.ndarray]:
     """Name -> the pickers' pairwise cosine similarity of their order lines per sector, summed over the
     evaluation episodes (thesis Fig. 4.7-4.8), for every run in ``mode`` that recorded them, then PDM and FM."""
     from envs.warehouse import cosine_similarity
 
-    base, runs = _load(raw)
     key = f"{mode}_picker_sector_counts"
     sims = {f"{_name(r)} ({mode})": cosine_similarity(np.sum(r[key], axis=0)) for r in runs if key in r}
     for h in ("pdm", "fm"):
@@ -202,12 +199,12 @@ def similarities(raw: Path, mode: str = "sampled") -> dict[str, np.ndarray]:
     return sims
 
 
-def _similarity_table(raw: Path) -> list[str]:
+def _similarity_table(base: dict, runs: list[dict]) -> list[str]:
     from rllib_ext.warehouse.evaluation import mean_off_diagonal
 
     rows = {}
     for mode in ("sampled", "greedy"):
-        for name, sim in similarities(raw, mode).items():
+        for name, sim in similarities(base, runs, mode).items():
             rows.setdefault(name.replace(f" ({mode})", ""), {})[mode] = mean_off_diagonal(sim)
     if not rows:
         return []
@@ -228,11 +225,11 @@ def _similarity_table(raw: Path) -> list[str]:
     return lines
 
 
-def save_figure(raw: Path) -> Path | None:
+def save_figure(raw: Path, base: dict, runs: list[dict]) -> Path | None:
     """``raw/similarity.png``: the sampled runs' heatmaps beside PDM's and FM's (None: nothing recorded)."""
     from envs.warehouse.render import save_similarity_figure
 
-    sims = similarities(raw)
+    sims = similarities(base, runs)
     if len(sims) <= 2:
         return None
     path = raw / "similarity.png"
@@ -240,14 +237,13 @@ def save_figure(raw: Path) -> Path | None:
     return path
 
 
-def save_curves(raw: Path, window: int = 5) -> Path | None:
+def save_curves(raw: Path, base: dict, runs: list[dict], window: int = 5) -> Path | None:
     """``raw/curves.png`` (thesis Fig. 4.6): each run's training picker pick rate (sampled episodes, the
     mean of the last ``window`` iterations that finished one) against warehouse steps and against wall-clock,
     with PDM's and FM's evaluation means as lines."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    base, runs = _load(raw)
     longest = {(r["method"], r["training_seed"]): r for r in runs}  # sorted by iteration: the last is the longest
     runs = list(longest.values())
     if not runs:
@@ -284,8 +280,7 @@ def save_curves(raw: Path, window: int = 5) -> Path | None:
     return path
 
 
-def tables(raw: Path) -> str:
-    base, runs = _load(raw)
+def tables(base: dict, runs: list[dict]) -> str:
     pdm = float(np.mean([m["picker_pick_rate"] for m in base["pdm"]]))
     fm = float(np.mean([m["picker_pick_rate"] for m in base["fm"]]))
     n_eval = len(base["pdm"])
@@ -345,7 +340,7 @@ def tables(raw: Path) -> str:
                 f"{', '.join(format(r['episodes_trained'], '.0f') for r in group)} | "
                 f"{', '.join(format(r['training_wall_s'], '.0f') for r in group)} |"
             )
-    lines += _similarity_table(raw)
+    lines += _similarity_table(base, runs)
     return "\n".join(lines) + "\n"
 
 
@@ -355,7 +350,9 @@ def cmd_report(args) -> int:
         raise SystemExit(f"{PAGE}: no {BEGIN} ... {END} block")
     head, rest = page.split(BEGIN, 1)
     _, tail = rest.split(END, 1)
-    new = head + BEGIN + "\n" + tables(Path(args.raw)) + END + tail
+    raw = Path(args.raw)
+    base, runs = _load(raw)  # once: the tables and both figures read the same files
+    new = head + BEGIN + "\n" + tables(base, runs) + END + tail
     if args.check:
         if new != page:
             print(f"{PAGE} disagrees with {args.raw}: rerun without --check", file=sys.stderr)
@@ -363,7 +360,7 @@ def cmd_report(args) -> int:
         return 0
     PAGE.write_text(new)
     print(f"wrote {PAGE}")
-    for figure in (save_figure(Path(args.raw)), save_curves(Path(args.raw))):
+    for figure in (save_figure(raw, base, runs), save_curves(raw, base, runs)):
         if figure is not None:
             print(f"wrote {figure}")
     return 0

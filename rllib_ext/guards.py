@@ -95,7 +95,7 @@ def check_resume_config(exp_dir: Path, experiment: exp_mod.Experiment) -> int | 
         before = old.get(ITERATIONS_KEY, tr.TrainingSection().iterations)
         after = tr.sections(experiment)[2].iterations
         scheduler = tuning.tune_section(experiment).scheduler.name
-        reached = {d.name: max(_iteration_rows(d), default=0) for d in exp_dir.iterdir() if d.is_dir()}
+        reached = {d.name: max(iteration_rows(d), default=0) for d in exp_dir.iterdir() if d.is_dir()}
         past = {name: it for name, it in reached.items() if it > after}
         if past:
             name, it = max(past.items(), key=lambda kv: kv[1])
@@ -129,9 +129,9 @@ def extend_trials(exp_dir: Path, iterations: int) -> list[str]:
     finished (TERMINATED) trial that stopped short of it is marked PAUSED, so that Tune's resume
     continues it from its latest checkpoint: its iteration count, env-step counters, optimizer state
     and ``result.json`` go on where they stopped. Errored and unfinished trials are resumed anyway
-    and only get the new criterion (:func:`check_resume_config` refused a count below one reached). Run after :func:`repair_deleted_checkpoints` and before
-    :func:`finish_trials_at_their_stop`. Local experiment directories only; the state is unpickled,
-    as Tune's own restore does.
+    and only get the new criterion (:func:`check_resume_config` refused a count below one reached).
+    Run after :func:`repair_deleted_checkpoints` and before :func:`finish_trials_at_their_stop`. Local
+    experiment directories only; the state is unpickled, as Tune's own restore does.
 
     Returns one line per extended trial.
     """
@@ -163,8 +163,11 @@ def _checkpoint_index(path: Path) -> int:
     return int(path.name.rpartition("_")[2])
 
 
-def _iteration_rows(trial_dir: Path) -> dict[int, dict[str, Any]]:
-    """training_iteration -> the last row result.json holds for it (a half-written last line is skipped)."""
+def iteration_rows(trial_dir: Path) -> dict[int, dict[str, Any]]:
+    """training_iteration -> the last row result.json holds for it (a half-written last line is skipped).
+
+    A resumed trial logs again the iterations between its checkpoint and the kill: the last row is the one
+    its later checkpoints descend from."""
     rows: dict[int, dict[str, Any]] = {}
     path = trial_dir / "result.json"
     if path.is_file():
@@ -219,7 +222,7 @@ def _repair_trial(trial: dict[str, Any], meta: dict[str, Any]) -> str | None:
     known = {r.checkpoint.path for r in manager._checkpoint_results if Path(r.checkpoint.path).exists()}
     manager._checkpoint_results = [r for r in manager._checkpoint_results if r.checkpoint.path in known]
     manager._latest_checkpoint_result = None
-    rows = _iteration_rows(trial_dir)
+    rows = iteration_rows(trial_dir)
     usable = []
     for path in left:
         if str(path) in known:

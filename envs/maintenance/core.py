@@ -275,6 +275,11 @@ class MaintenanceConfig:
     here. Needs ``include_asset_id: false`` (an id's width is the network's size). A simulator runs one
     network: :class:`MaintenanceCore` refuses a config with a family."""
 
+    def layout_network(self) -> MaintenanceConfig:
+        """The one network this config fixes spaces and example inputs by: itself, or with a family its
+        largest network (:meth:`NetworkFamily.largest`)."""
+        return self.family.largest(self) if self.family is not None else self
+
     def __post_init__(self) -> None:
         if self.family is not None:
             import dataclasses

@@ -111,7 +111,7 @@ class MaintenanceAgentView(ParallelEnv):
         """Observations are the plain local row ``[F]`` (no global state), e.g. for stock RLlib modules."""
         self.family = self.config.family
         """The :class:`NetworkFamily` each episode's network is drawn from (None: the one network of ``config``)."""
-        self.network = self.family.largest(self.config) if self.family is not None else self.config
+        self.network = self.config.layout_network()
         """The current episode's network (with a family: the one drawn at the last reset, the largest before)."""
         self.core = MaintenanceCore(self.network)
         self._cores: dict[MaintenanceConfig, MaintenanceCore] = {self.network: self.core}

@@ -116,6 +116,16 @@ def transferable_module(meta: dict[str, Any], num_assets: int) -> str:
     return used[0]
 
 
+def require_one_network(env_config, command: str, how: str) -> None:
+    """ConfigError naming ``env.config.family`` when ``env_config`` is a family: ``command`` runs one network
+    (a policy trained on a family is run on a network named by ``how``, whose env.config has no family)."""
+    if env_config.family is not None:
+        raise ConfigError(
+            f"env.config.family: a family of networks draws one per episode; {command} runs one network: "
+            f"name it ({how}, whose env.config has no family)"
+        )
+
+
 def check_env_matches(meta: dict[str, Any], env_config) -> None:
     """ConfigError when the simulator ``env_config`` does not fit the exported policy.
 
@@ -140,11 +150,7 @@ def infer(
     ``weights_only`` no TorchScript either)."""
     if env_config is None:
         env_config = from_mapping(MaintenanceConfig, meta["env"]["config"], prefix="env.config")
-    if env_config.family is not None:
-        raise ConfigError(
-            "env.config.family: a family of networks draws one per episode; infer runs one network: name it "
-            "(coopmarl infer ARTEFACT CONFIG.yaml, or --env ENV_CONFIG, whose env.config has no family)"
-        )
+    require_one_network(env_config, "infer", "coopmarl infer ARTEFACT CONFIG.yaml, or --env ENV_CONFIG")
     check_env_matches(meta, env_config)
     policy = ExportedPolicy(out_dir, weights_only=weights_only, num_assets=env_config.num_assets)
     core = MaintenanceCore(env_config)

@@ -159,8 +159,7 @@ def register_joint() -> str:
 def module_model_config(env_config: MaintenanceConfig) -> dict[str, Any]:
     """Static facts about the network that the RLModule needs (graph, sizes); with a family, its largest
     network's (the local actor and critic that train on a family read neither)."""
-    if env_config.family is not None:
-        env_config = env_config.family.largest(env_config)
+    env_config = env_config.layout_network()
     core = MaintenanceCore(env_config)
     return {
         "num_assets": env_config.num_assets,

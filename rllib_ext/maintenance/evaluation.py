@@ -165,13 +165,9 @@ def evaluate_maintenance(
     """
     module = load_module(checkpoint)
     config = experiment.env.config
-    if env_config is None and config.family is not None:
-        raise ConfigError(
-            "env.config.family: the policy trained on a family of networks; evaluate runs one network: name it "
-            "with --env ENV_CONFIG (an env.config without family)"
-        )
-    if env_config is not None and env_config.family is not None:
-        raise ConfigError("--env: env.config.family draws a network per episode; evaluate runs one network")
+    from rllib_ext.maintenance.deploy import require_one_network
+
+    require_one_network(env_config or config, "evaluate", "--env ENV_CONFIG")
     if env_config is not None:
         check_runs_on(module, config, env_config)
         config = env_config

@@ -97,7 +97,7 @@ def export(checkpoint: str | Path, experiment, out: Path, onnx: bool | None = No
 
     env_config = experiment.env.config
     # trained on a family: the example input (and the agent list) is the family's largest network
-    network = env_config.family.largest(env_config) if env_config.family is not None else env_config
+    network = env_config.layout_network()
     core = MaintenanceCore(network)
     core.reset(0)
     n = network.num_assets
