@@ -512,6 +512,29 @@ def network_edge_index(config: MaintenanceConfig) -> np.ndarray:
     return _frozen(np.ascontiguousarray(both.T))
 
 
+def normalised_adjacency(edge_index: np.ndarray, num_nodes: int, size: int | None = None) -> np.ndarray:
+    """``[size, size]`` float32 ``D^-1/2 (A + I) D^-1/2`` of a graph on ``num_nodes`` nodes, zero-padded.
+
+    ``edge_index [2, E]`` lists the graph's edges in both directions (row 0 senders, row 1
+    receivers, no self loops). Entry ``[i, j]`` is the weight with which node ``i`` receives
+    from node ``j``: the GCN propagation with self loops and symmetric normalisation (thesis
+    eq. 3.7, ``torch_geometric``'s ``gcn_norm``). Rows and columns ``num_nodes..size-1`` are
+    zero, so padded nodes neither send nor receive, and the diagonal is positive exactly on
+    the graph's nodes. ``size`` defaults to ``num_nodes``.
+    """
+    size = num_nodes if size is None else int(size)
+    if not 0 < num_nodes <= size:
+        raise ValueError(f"num_nodes: {num_nodes} must be in [1, size ({size})]")
+    a = np.zeros((size, size), dtype=np.float64)
+    if edge_index.size:
+        a[edge_index[1], edge_index[0]] = 1.0
+    a[np.arange(num_nodes), np.arange(num_nodes)] += 1.0
+    d = a.sum(axis=1)
+    inv = np.zeros(size)
+    inv[:num_nodes] = d[:num_nodes] ** -0.5
+    return (inv[:, None] * a * inv[None, :]).astype(np.float32)
+
+
 class MaintenanceCore:
     """The simulator's mechanics, with no framework base class.
 

@@ -28,11 +28,18 @@ A family of networks   with ``config.family`` (:class:`~envs.maintenance.core.Ne
                        each reset draws the episode's network from the seed
                        stream (then the core's seed); ``possible_agents`` are
                        the family's largest network's, ``agents`` the drawn
-                       one's; observations are ``Dict(obs=Box(F))`` (no
-                       ``state``: its shape would change per episode, so only
-                       local critics train on a family) or the plain row with
-                       ``local_only``; the reward is also divided by the
-                       drawn network's size, so every size weighs alike
+                       one's; observations are ``Dict(obs=Box(F))`` or the
+                       plain row with ``local_only``. With
+                       ``family_state=True`` they are ``Dict(obs=Box(F),
+                       state=Box(M, F), graph=Box(M, M))``, ``M`` the
+                       family's ``max_assets``: ``state`` the drawn network's
+                       rows zero-padded to ``M``, ``graph`` its normalised
+                       adjacency (:func:`~envs.maintenance.core.normalised_adjacency`,
+                       zero-padded: its diagonal is
+                       positive exactly on the drawn assets), for a graph
+                       critic over each sample's own network. The reward is
+                       also divided by the drawn network's size, so every
+                       size weighs alike
 =====================  ======================================================
 
 Joint view, :class:`MaintenanceJointView` (a gymnasium ``Env``): the whole
@@ -59,7 +66,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from envs.common.config import from_mapping
-from envs.maintenance.core import NUM_ACTIONS, MaintenanceConfig, MaintenanceCore
+from envs.maintenance.core import NUM_ACTIONS, MaintenanceConfig, MaintenanceCore, normalised_adjacency
 from envs.maintenance.env import _as_action
 from envs.maintenance.evaluation import EpisodeRecorder
 
@@ -103,7 +110,13 @@ class MaintenanceAgentView(ParallelEnv):
 
     metadata = {"name": "maintenance_agents_v0", "render_modes": [], "is_parallelizable": True}
 
-    def __init__(self, config: MaintenanceConfig | None = None, reward_scale: float = 1.0, local_only: bool = False):
+    def __init__(
+        self,
+        config: MaintenanceConfig | None = None,
+        reward_scale: float = 1.0,
+        local_only: bool = False,
+        family_state: bool = False,
+    ):
         self.config = config or MaintenanceConfig()
         self.reward_scale = float(reward_scale)
         """Multiplies the reward handed out (learning only; the metrics are unscaled)."""
@@ -111,10 +124,16 @@ class MaintenanceAgentView(ParallelEnv):
         """Observations are the plain local row ``[F]`` (no global state), e.g. for stock RLlib modules."""
         self.family = self.config.family
         """The :class:`NetworkFamily` each episode's network is drawn from (None: the one network of ``config``)."""
+        self.family_state = bool(family_state)
+        """On a family: observations also carry the padded ``state`` and ``graph`` of the drawn network."""
+        if self.family_state and (self.family is None or self.local_only):
+            why = "local_only observations carry no state" if self.local_only else "config.family is not set"
+            raise ValueError(f"family_state: needs a family of networks and Dict observations ({why})")
         self.network = self.config.layout_network()
         """The current episode's network (with a family: the one drawn at the last reset, the largest before)."""
         self.core = MaintenanceCore(self.network)
         self._cores: dict[MaintenanceConfig, MaintenanceCore] = {self.network: self.core}
+        self._graphs: dict[MaintenanceConfig, np.ndarray] = {}
         n, f = self.network.num_assets, self.core.obs_dim
         self.possible_agents = agent_ids(n)
         self.agents: list[str] = []
@@ -123,6 +142,14 @@ class MaintenanceAgentView(ParallelEnv):
         local = spaces.Box(-np.inf, np.inf, (f,), np.float32)
         if self.local_only:
             space: spaces.Space = local
+        elif self.family is not None and self.family_state:
+            space = spaces.Dict(
+                {
+                    "obs": local,
+                    "state": spaces.Box(-np.inf, np.inf, (n, f), np.float32),
+                    "graph": spaces.Box(0.0, 1.0, (n, n), np.float32),
+                }
+            )
         elif self.family is not None:
             space = spaces.Dict({"obs": local})
         else:
@@ -164,7 +191,7 @@ class MaintenanceAgentView(ParallelEnv):
         core = self._cores.pop(self.network, None) or MaintenanceCore(self.network)
         self._cores[self.network] = core  # most recently used last
         if len(self._cores) > self.MAX_CACHED_NETWORKS:
-            self._cores.pop(next(iter(self._cores)))
+            self._graphs.pop(self._cores.pop(next(iter(self._cores))).config, None)
         self.core = core
         self._live = self.possible_agents[: core.num_assets]
         self._actions = np.zeros(core.num_assets, dtype=np.int64)
@@ -207,9 +234,23 @@ class MaintenanceAgentView(ParallelEnv):
         state = self.core.obs.copy()
         if self.local_only:
             return {a: state[i] for i, a in enumerate(self._live)}
+        if self.family is not None and self.family_state:
+            padded = np.zeros((len(self.possible_agents), state.shape[1]), dtype=np.float32)
+            padded[: len(state)] = state
+            graph = self.padded_graph()
+            return {a: {"obs": state[i], "state": padded, "graph": graph} for i, a in enumerate(self._live)}
         if self.family is not None:
             return {a: {"obs": state[i]} for i, a in enumerate(self._live)}
         return agent_observations(state, self._live)
+
+    def padded_graph(self) -> np.ndarray:
+        """The drawn network's normalised adjacency, zero-padded to the family's largest (read-only, cached)."""
+        graph = self._graphs.get(self.network)
+        if graph is None:
+            graph = normalised_adjacency(self.core.edge_index, self.core.num_assets, len(self.possible_agents))
+            graph.flags.writeable = False
+            self._graphs[self.network] = graph
+        return graph
 
     # ------------------------------------------------------------- interface
     def state(self) -> np.ndarray:

@@ -55,20 +55,33 @@ def warn_tiny_minibatch(algo, minibatch: int, num_assets: int) -> None:
     )
 
 
-def check_family(model, training) -> None:
+#: The largest ``env.config.family.max_assets`` the convMAAC critic trains on: every agent's
+#: observation then carries the padded ``[M, F]`` state and ``[M, M]`` graph (M^2 floats per agent step).
+FAMILY_GRAPH_CRITIC_MAX_ASSETS = 64
+
+
+def check_family(model, training, family) -> None:
     """ConfigError naming the key that cannot train on ``env.config.family`` (a network drawn per episode).
 
-    Only the per-agent view draws networks, and only what reads one asset's row trains on them: the
-    local actor, the local (IAC) critic. The centralised critics, the joint samples of the vector
-    sampler and the graph and attention actors are laid out over one network's assets.
+    Only the per-agent view draws networks. What trains on them: the local actor; the local (IAC)
+    critic; the convMAAC critic, which reads each sample's own network (its state and graph,
+    zero-padded to the family's largest: ``family_state``). MAAC's critic (a position per asset),
+    the joint samples of the vector sampler and the graph and attention actors are laid out over
+    one network's assets.
     """
     if training.sampler == "vector" or training.agent_view == "joint":
         key = "training.sampler: 'vector'" if training.sampler == "vector" else "training.agent_view: 'joint'"
         raise ConfigError(f"{key}: env.config.family draws a network per episode; only the per-agent view does")
-    if model.critic != "iac":
+    if model.critic not in ("iac", "convmaac"):
         raise ConfigError(
-            f"model.critic: {model.critic!r} reads the whole network's state, whose shape changes with "
-            "env.config.family's draws; train a family with model.critic: iac"
+            f"model.critic: {model.critic!r} reads the state by asset position, which changes with "
+            "env.config.family's draws; train a family with model.critic: iac or convmaac"
+        )
+    if model.critic == "convmaac" and family.max_assets > FAMILY_GRAPH_CRITIC_MAX_ASSETS:
+        raise ConfigError(
+            f"env.config.family.max_assets: {family.max_assets} is above {FAMILY_GRAPH_CRITIC_MAX_ASSETS}, the "
+            "largest family model.critic: convmaac trains on (every agent step carries the padded state "
+            "and graph); use model.critic: iac or a smaller family"
         )
     if model.actor != "local":
         raise ConfigError(
@@ -101,7 +114,7 @@ def build_config(experiment: exp_mod.Experiment):
     # the vector sampler steps joint views (the state stored once per env step) whatever the semantics
     view_key = "training.agent_view: 'joint'" if joint else "training.sampler: 'vector'"
     if experiment.env.config.family is not None:
-        check_family(model, training)
+        check_family(model, training, experiment.env.config.family)
     if (joint or vector) and model.critic == "iac":
         raise ConfigError(f"{view_key} needs a centralised critic (model.critic maac|convmaac), not iac")
     if joint and model.use_lstm:
@@ -131,12 +144,12 @@ def build_config(experiment: exp_mod.Experiment):
     env_name = register_joint() if (joint or vector) else register()
     config_class = learners.ALGORITHMS[algo.name][1]
     env_config = experiment.env.config
+    wrapper = {"reward_scale": default_reward_scale(algo.reward_scale, env_config)}
+    if env_config.family is not None and model.critic == "convmaac":
+        wrapper["family_state"] = True  # the critic reads each sample's own network
     config = (
         config_class()
-        .environment(
-            env_name,
-            env_config=to_mapping(env_config) | {"reward_scale": default_reward_scale(algo.reward_scale, env_config)},
-        )
+        .environment(env_name, env_config=to_mapping(env_config) | wrapper)
         .framework("torch")
         .env_runners(rollout_fragment_length="auto")
         .callbacks(MaintenanceMetrics)

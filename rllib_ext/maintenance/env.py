@@ -36,7 +36,7 @@ JOINT_ENV_NAME = "coopmarl_maintenance_joint"
 
 #: Keys of the RLlib ``env_config`` that configure the adapter rather than the
 #: simulator (everything else must be a MaintenanceConfig field).
-WRAPPER_KEYS = ("reward_scale", "local_only", "_fault_injection_step", "_fault_injection_marker")
+WRAPPER_KEYS = ("reward_scale", "local_only", "family_state", "_fault_injection_step", "_fault_injection_marker")
 
 
 def parse_env_config(config: dict[str, Any] | MaintenanceConfig | None) -> tuple[MaintenanceConfig, dict[str, Any]]:
@@ -55,7 +55,8 @@ class MaintenanceMultiAgentEnv(MultiAgentEnv):
     reward handed to RLlib, for learning only (domain metrics are unaffected;
     default 1); ``local_only`` makes each observation the plain local Box
     ``[F]`` (no global state), for RLlib's stock modules, e.g. as a throughput
-    reference.
+    reference; ``family_state`` (with ``family`` only) adds the drawn
+    network's padded ``state`` and ``graph`` for the convMAAC critic on a family.
 
     ``_fault_injection_step`` / ``_fault_injection_marker`` (testing only; set
     from ``training.fault_injection_*``): the env of a remote EnvRunner
@@ -68,7 +69,10 @@ class MaintenanceMultiAgentEnv(MultiAgentEnv):
         super().__init__()
         self.env_config, options = parse_env_config(config)
         self.view = MaintenanceAgentView(
-            self.env_config, reward_scale=options.get("reward_scale", 1.0), local_only=options.get("local_only", False)
+            self.env_config,
+            reward_scale=options.get("reward_scale", 1.0),
+            local_only=options.get("local_only", False),
+            family_state=options.get("family_state", False),
         )
         self.reward_scale = self.view.reward_scale
         self.local_only = self.view.local_only

@@ -47,6 +47,10 @@ sequence from a zero state (the EnvRunners have no critic to carry its state).
 
 Shapes: observations arrive as a Dict ``{"obs": [..., F], "state": [..., N, F]}``
 where ``...`` is ``[B]`` or ``[B, T]`` (with the LSTM). Values come back as ``[...]``.
+Trained on a family of networks (``env.config.family``), the convMAAC critic's
+observation also holds ``"graph": [..., M, M]``, the normalised adjacency of
+each sample's own network, with ``state`` zero-padded to the family's largest
+size ``M``; the GCN then runs on that graph (:meth:`GraphEncoder.graph_forward`).
 """
 
 from __future__ import annotations
@@ -137,6 +141,50 @@ class GraphEncoder(nn.Module):
 
     def forward(self, state: torch.Tensor) -> torch.Tensor:
         return self.node_embeddings(state).mean(dim=1)
+
+    def graph_forward(self, state: torch.Tensor, graph: torch.Tensor) -> torch.Tensor:
+        """The same function over each sample's own network: ``state [B, M, F]``, ``graph [B, M, M]`` -> ``[B, D]``.
+
+        ``graph`` is the normalised adjacency with self loops, zero-padded
+        (:func:`envs.maintenance.core.normalised_adjacency`); the nodes on its
+        positive diagonal are the sample's network, the rest padding, which
+        neither sends nor receives and is left out of the node mean. On one
+        unpadded network it equals :meth:`forward` (tested).
+        """
+        h = self.encoder(state)
+        for conv in (self.gcn1, self.gcn2):
+            h = torch.relu(torch.bmm(graph, conv.lin(h)) + conv.bias)
+        valid = (torch.diagonal(graph, dim1=-2, dim2=-1) > 0).to(h.dtype).unsqueeze(-1)  # [B, M, 1]
+        return (h * valid).sum(dim=1) / valid.sum(dim=1).clamp_min(1.0)
+
+
+_ROW_HASH: dict[tuple[int, str], torch.Tensor] = {}
+
+
+def distinct_rows(*tensors: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor] | None:
+    """``(first, inverse)`` with ``t[first][inverse]`` equal to ``t`` for every tensor, or None if no row repeats.
+
+    Rows (along dim 0) are grouped by a fixed random projection of the first tensor, and the grouping is
+    then checked exactly on all of them: where two different rows share a projection (never seen), the
+    answer is None and the caller computes every row. The per-agent view hands every agent of an env
+    step the same state, so a function of the state needs computing once per env step, not per agent.
+    """
+    x = tensors[0].reshape(tensors[0].shape[0], -1)
+    key = (x.shape[1], str(x.device))
+    r = _ROW_HASH.get(key)
+    if r is None:
+        gen = torch.Generator().manual_seed(20261222)
+        r = _ROW_HASH[key] = torch.randn(x.shape[1], generator=gen, dtype=torch.float64).to(x.device)
+    with torch.no_grad():
+        codes, inverse = torch.unique(x.detach().double() @ r, return_inverse=True)
+        if len(codes) == len(x):
+            return None
+        first = torch.empty(len(codes), dtype=torch.long, device=x.device)
+        first.scatter_(0, inverse, torch.arange(len(x), device=x.device))
+        for t in tensors:
+            if not torch.equal(t[first][inverse], t):
+                return None
+    return first, inverse
 
 
 class NeighbourAttention(nn.Module):
@@ -309,7 +357,18 @@ class MaintenanceActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
             flat = state.reshape(-1, *state.shape[-2:])
             if self.critic_type == "maac":
                 flat = flat.reshape(flat.shape[0], -1)
-            feats = self.critic["body"](flat)
+            if "graph" in obs:  # trained on a family: each sample's own (padded) network
+                encoder, head = self.critic["body"]
+                graph = obs["graph"].reshape(-1, *obs["graph"].shape[-2:])
+                # every agent of an env step holds the same state and graph: run the GCN once per step
+                shared = distinct_rows(flat, graph)
+                if shared is None:
+                    feats = head(encoder.graph_forward(flat, graph))
+                else:
+                    first, inverse = shared
+                    feats = head(encoder.graph_forward(flat[first], graph[first]))[inverse]
+            else:
+                feats = self.critic["body"](flat)
         if self.critic_lstm:
             feats = feats.reshape(*lead, -1)
             if feats.dim() == 2:  # no time axis: a batch of length-1 sequences

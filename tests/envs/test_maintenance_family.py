@@ -111,3 +111,41 @@ def test_one_network_simulators_refuse_a_family():
         MaintenanceCore(config)
     with pytest.raises(ConfigError, match="family: a simulator runs one network"):
         MaintenanceJointView(config)
+
+
+def test_with_family_state_each_agent_also_sees_its_networks_padded_state_and_graph():
+    from envs.maintenance.core import normalised_adjacency
+
+    view = MaintenanceAgentView(family_config(), family_state=True)
+    parallel_api_test(MaintenanceAgentView(family_config(), family_state=True), num_cycles=120)
+    space = view.observation_space("asset_0")
+    assert space["state"].shape == (30, space["obs"].shape[0]) and space["graph"].shape == (30, 30)
+    rng = np.random.default_rng(0)
+    obs, _ = view.reset(seed=2)
+    seen = set()
+    for episode in range(6):
+        if episode:
+            obs, _ = view.reset()
+        n = view.core.num_assets
+        seen.add((view.network.topology, n))
+        graph = normalised_adjacency(view.core.edge_index, n, 30)
+        for _ in range(3):
+            for i, a in enumerate(view.agents):
+                o = obs[a]
+                assert space.contains(o) and np.array_equal(o["obs"], view.core.obs[i])
+                assert np.array_equal(o["state"][:n], view.core.obs) and not o["state"][n:].any()
+                assert np.array_equal(o["graph"], graph)
+                assert np.array_equal(np.flatnonzero(np.diagonal(o["graph"])), np.arange(n))  # who is in it
+            obs, *_ = view.step({a: int(rng.integers(7)) for a in view.agents})
+    assert len(seen) >= 4
+    # the graph is the drawn network's: a star's router talks to everyone, a tree's leaves to one parent
+    star = next(c for c in view._cores.values() if c.config.topology == "star")
+    g = normalised_adjacency(star.edge_index, star.num_assets, 30)
+    assert (g[0, : star.num_assets] > 0).all() and (g[1, 2 : star.num_assets] == 0).all()
+
+
+def test_family_state_needs_a_family_and_dict_observations():
+    with pytest.raises(ValueError, match="family_state: .*config.family is not set"):
+        MaintenanceAgentView(MaintenanceConfig(), family_state=True)
+    with pytest.raises(ValueError, match="family_state: .*local_only"):
+        MaintenanceAgentView(family_config(), local_only=True, family_state=True)

@@ -1,8 +1,9 @@
 """Issue 19: one maintenance actor trained on a family of networks (``env.config.family``), for real.
 
 The per-agent view draws each episode's network; RLlib trains the shared local actor and the IAC critic
-on the episodes of every size, the exported actor runs on networks of any size, and what is laid out over
-one network (centralised critics, joint samples, graph and attention actors) is refused naming the key.
+on the episodes of every size, or the convMAAC critic over each sample's own network; the exported actor
+runs on networks of any size, and what is laid out over one network (MAAC's critic, joint samples, graph
+and attention actors) is refused naming the key.
 """
 
 import json
@@ -99,8 +100,7 @@ def test_an_actor_trained_on_a_family_saw_every_size_and_runs_on_networks_outsid
 @pytest.mark.parametrize(
     "model, training, match",
     [
-        ({"critic": "convmaac"}, {}, r"model.critic: 'convmaac' reads the whole network's state"),
-        ({"critic": "maac"}, {}, r"model.critic: 'maac'"),
+        ({"critic": "maac"}, {}, r"model.critic: 'maac' reads the state by asset position"),
         ({"critic": "convmaac"}, {"sampler": "vector"}, r"training.sampler: 'vector': env.config.family"),
         ({"critic": "convmaac"}, {"agent_view": "joint"}, r"training.agent_view: 'joint': env.config.family"),
         ({"actor": "graph"}, {}, r"model.actor: 'graph' is laid out over one network"),
@@ -126,3 +126,70 @@ def test_the_reward_scale_defaults_to_one_on_a_family_whose_view_divides_by_each
     one = raw_config(tmp_path)
     one["env"]["config"] = {"topology": "star", "include_asset_id": False}
     assert tr.build_algorithm_config(validate(one)).env_config["reward_scale"] == pytest.approx(1 / 9)
+
+
+def test_a_family_above_the_graph_critics_size_is_refused_naming_the_key(tmp_path):
+    import rllib_ext.training as tr
+    from rllib_ext.experiment import validate
+
+    raw = raw_config(tmp_path, critic="convmaac")
+    raw["env"]["config"]["family"] = FAMILY | {"max_assets": 65}
+    with pytest.raises(ConfigError, match=r"env.config.family.max_assets: 65 is above 64"):
+        tr.build_algorithm_config(validate(raw))
+    raw["model"]["critic"] = "iac"  # the local critic reads no state: any size
+    tr.build_algorithm_config(validate(raw))
+
+
+@pytest.mark.slow
+def test_the_convmaac_critic_trains_on_a_family_reading_each_samples_own_network(tmp_path):
+    """RLlib trains the family with the GCN critic; on the learner each sample's value is the convMAAC critic of
+    the network that sample was drawn on (its unpadded graph and state), and the graph changes the value."""
+    import numpy as np
+    import torch
+    from ray.rllib.core.columns import Columns
+
+    import rllib_ext.training as tr
+    from rllib_ext.experiment import validate
+    from rllib_ext.maintenance.modules import GraphEncoder
+
+    raw = raw_config(tmp_path, critic="convmaac", gcn_hidden=8)
+    algo = tr.build_algorithm_config(validate(raw)).build_algo()
+    try:
+        results = [algo.train() for _ in range(2)]
+        runner, learner = algo.env_runner, algo.learner_group._learner
+        episodes = runner.sample(num_timesteps=200, explore=True)
+        batch = learner._learner_connector(
+            rl_module=learner.module, batch={}, episodes=episodes, shared_data={}, metrics=learner.metrics
+        )["shared"]
+        module = learner.module["shared"]
+    finally:
+        algo.stop()
+    stats = results[-1]["learners"]["shared"]
+    assert np.isfinite(stats["vf_loss"]) and np.isfinite(stats["policy_loss"])
+    obs = {k: torch.as_tensor(np.asarray(v)) for k, v in batch[Columns.OBS].items()}
+    assert set(obs) == {"obs", "state", "graph"} and obs["graph"].shape[1:] == (14, 14)
+    sizes = (torch.diagonal(obs["graph"], dim1=1, dim2=2) > 0).sum(1)
+    rows = [int(torch.nonzero(sizes == n)[0]) for n in sizes.unique()]
+    assert len(rows) >= 2  # samples from networks of different sizes in one batch
+    with torch.no_grad():
+        values = module.compute_values({Columns.OBS: obs})
+        encoder, head = module.critic["body"]
+        for i in rows:
+            n = int(sizes[i])
+            graph = obs["graph"][i, :n, :n]
+            edge_index = torch.nonzero((graph > 0) & ~torch.eye(n, dtype=torch.bool)).flip(1).T
+            one = GraphEncoder(9, n, edge_index, encoder.encoder[0].out_features, 8)
+            one.load_state_dict(encoder.state_dict())
+            alone = module.critic["value"](head(one(obs["state"][i : i + 1, :n, :9]))).reshape(())
+            assert torch.allclose(values[i], alone, atol=1e-5), (n, values[i], alone)
+        other = dict(obs, graph=obs["graph"][rows[1]].expand_as(obs["graph"]).contiguous())
+        assert not torch.allclose(module.compute_values({Columns.OBS: other})[rows[0]], values[rows[0]])
+    # the GCN runs once per env step (every agent of a step holds the same state): same values, same gradients
+    assert len(torch.unique(obs["state"].reshape(len(sizes), -1), dim=0)) < len(sizes) / 4
+    params = list(module.critic.parameters())
+    once = torch.autograd.grad(module.compute_values({Columns.OBS: obs}).square().mean(), params)
+    encoder, head = module.critic["body"]
+    every = module.critic["value"](head(encoder.graph_forward(obs["state"][..., :9], obs["graph"]))).reshape(-1)
+    assert torch.allclose(every, values, atol=1e-6)
+    for a, b in zip(once, torch.autograd.grad(every.square().mean(), params)):
+        assert torch.allclose(a, b, atol=1e-6)
