@@ -12,6 +12,7 @@ network at the thesis's ratio (2 crews per 9 assets).
 
     .venv/bin/python benchmarks/maintenance_transfer.py run star-9=EXPERIMENT_DIR [tree-100=DIR star-9+graph=DIR ...] [--episodes 50]
     .venv/bin/python benchmarks/maintenance_transfer.py run --add family=EXPERIMENT_DIR star-9+iac=DIR --episodes 50
+    .venv/bin/python benchmarks/maintenance_transfer.py run --add family+convmaac-800ep=EXPERIMENT_DIR@200 --episodes 50
     .venv/bin/python benchmarks/maintenance_transfer.py progress tree-1000=EXPERIMENT_DIR [--episodes 10]
     .venv/bin/python benchmarks/maintenance_transfer.py report [--check]
 
@@ -19,7 +20,8 @@ network at the thesis's ratio (2 crews per 9 assets).
 every policy on every target, per training network and seed) and the exported
 actors under ``artefacts/<label>/seed<N>/``; ``run --add`` adds rows to it (new labels only, the same
 test episodes; the rows and heuristics already there are kept as they are). ``family`` labels a sweep
-trained on a family of networks (``env.config.family``, ``transfer_family.yaml``); ``progress`` runs every kept checkpoint of a
+trained on a family of networks (``env.config.family``, ``transfer_family.yaml``); ``DIR@ITERATION`` evaluates each
+trial's checkpoint of that iteration rather than its latest (a sweep trained on in parts); ``progress`` runs every kept checkpoint of a
 sweep greedily on its training network beside preventive (the training curve of the
 policy that would be deployed; ``progress.json`` and ``progress.png``); ``report`` rewrites
 the tables in ``docs/results/maintenance_transfer.md`` from them (``--check``: exit 1 when the
@@ -85,7 +87,27 @@ def targets() -> dict[str, dict]:
 FAMILY = "family"
 
 
-def run(sources: list[tuple[str, Path]], episodes: int, add: bool = False) -> None:
+def saved_iteration(checkpoint: Path) -> int:
+    """The training iteration an RLlib checkpoint directory holds (its ``algorithm_state.pkl``)."""
+    import pickle
+
+    with open(checkpoint / "algorithm_state.pkl", "rb") as f:
+        return int(pickle.load(f)["training_iteration"])
+
+
+def pick_checkpoint(trial_dir: Path, iteration: int | None) -> tuple[Path, int]:
+    """The trial's checkpoint of ``iteration`` (None: its latest) and the iteration it holds."""
+    saved = {saved_iteration(c): c for c in trial_dir.glob("checkpoint_*")}
+    if not saved:
+        raise SystemExit(f"{trial_dir}: no checkpoint")
+    if iteration is None:
+        iteration = max(saved)
+    if iteration not in saved:
+        raise SystemExit(f"{trial_dir}: no checkpoint of iteration {iteration} (kept: {sorted(saved)})")
+    return saved[iteration], iteration
+
+
+def run(sources: list[tuple[str, Path, int | None]], episodes: int, add: bool = False) -> None:
     import yaml
 
     from envs.common.config import from_mapping
@@ -94,17 +116,18 @@ def run(sources: list[tuple[str, Path]], episodes: int, add: bool = False) -> No
     from envs.maintenance.evaluation import run_episode
     from envs.maintenance.heuristics import corrective, preventive
     from rllib_ext.export import export
+    from rllib_ext.guards import iteration_rows
     from rllib_ext.maintenance.deploy import ExportedPolicy
 
     old = json.loads(RAW.read_text()) if add else None
     if old is not None:
         if old["episodes_per_policy"] != episodes:
             raise SystemExit(f"--add: {RAW} has {old['episodes_per_policy']} episodes per policy, not {episodes}")
-        present = sorted({t["row"] for t in old["trials"]} & {label for label, _ in sources})
+        present = sorted({t["row"] for t in old["trials"]} & {label for label, *_ in sources})
         if present:
             raise SystemExit(f"--add: {RAW} already has the rows {present}; rerun without --add to redo them")
     trials = []
-    for label, exp_dir in sources:
+    for label, exp_dir, at in sources:
         trained_on = network_of(label)
         found = sorted(exp_dir.glob("*/params.json"))
         if not found:
@@ -114,10 +137,11 @@ def run(sources: list[tuple[str, Path]], episodes: int, add: bool = False) -> No
             grid = json.loads(params.read_text())["grid"]
             seed = grid["training.seed"]
             knobs = {k: v for k, v in grid.items() if k != "training.seed"}
-            checkpoints = sorted(params.parent.glob("checkpoint_*"))
-            rows = [
-                json.loads(line) for line in (params.parent / "result.json").read_text().splitlines() if line.strip()
-            ]
+            # the checkpoint of iteration `at` (default: the latest) and the training rows up to it, one per
+            # iteration (a resumed trial logs again the iterations after its checkpoint; the last row counts)
+            checkpoint, iteration = pick_checkpoint(params.parent, at)
+            logged = iteration_rows(params.parent)
+            rows = [logged[i] for i in sorted(logged) if i <= iteration]
             trials.append(
                 {
                     "trained_on": trained_on,
@@ -129,8 +153,8 @@ def run(sources: list[tuple[str, Path]], episodes: int, add: bool = False) -> No
                     # one training run = an experiment and its grid point without the seed
                     "run": exp_dir.name + "".join(f" {k}={v}" for k, v in sorted(knobs.items())),
                     "seed": seed,
-                    "checkpoint": checkpoints[-1],
-                    "iterations": rows[-1]["training_iteration"],
+                    "checkpoint": checkpoint,
+                    "iterations": iteration,
                     "train_time_s": rows[-1]["time_total_s"],
                     # the training curve (sampled, exploring episodes), one entry per iteration
                     "curve": [{k: r["env_runners"].get(k) for k in (*METRICS, "episode_return_mean")} for r in rows],
@@ -385,15 +409,19 @@ def table(raw: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def family_rows(raw: dict, labels: list[str], names: list[str], control: str = "star-9+iac") -> list[str]:
-    """For the family row and its control (the same actor, critic and budget on the 9-asset star alone):
-    the difference of their seed-mean availabilities per column, ``family - control``."""
-    if FAMILY not in labels or control not in labels:
-        return []
+#: (family row, its control): the same actor, critic and budget, trained on the 9-asset star alone.
+FAMILY_CONTROLS = (("family", "star-9+iac"), ("family+iac-3000ep", "star-9+iac-3000ep"))
+
+
+def family_rows(raw: dict, labels: list[str], names: list[str]) -> list[str]:
+    """For each family row and its control (:data:`FAMILY_CONTROLS`) present: the difference of their
+    seed-mean availabilities per column, ``family - control``."""
     return [
-        f"| {row_title(raw, FAMILY)} minus {row_title(raw, control)} (availability, seed means) | "
-        + " | ".join(f"{seed_mean(raw, FAMILY, n) - seed_mean(raw, control, n):+.4f}" for n in names)
+        f"| {row_title(raw, family)} minus {row_title(raw, control)} (availability, seed means) | "
+        + " | ".join(f"{seed_mean(raw, family, n) - seed_mean(raw, control, n):+.4f}" for n in names)
         + " |"
+        for family, control in FAMILY_CONTROLS
+        if family in labels and control in labels
     ]
 
 
@@ -611,9 +639,10 @@ def main() -> int:
     p.add_argument(
         "sources",
         nargs="+",
-        metavar="TRAINED_ON[+TAG]=EXPERIMENT_DIR",
+        metavar="TRAINED_ON[+TAG]=EXPERIMENT_DIR[@ITERATION]",
         help="a finished sweep labelled by the network it was trained on and an optional row tag, "
-        "e.g. star-9=results/transfer_star star-9+graph=results/transfer_star_graph",
+        "e.g. star-9=results/transfer_star star-9+graph=results/transfer_star_graph; @ITERATION runs "
+        "each trial's checkpoint of that iteration instead of its latest",
     )
     p.add_argument("--episodes", type=int, default=20, help="evaluation episodes per policy and target")
     p.add_argument(
@@ -632,11 +661,14 @@ def main() -> int:
             allowed = [*targets(), FAMILY] if args.command == "run" else list(targets())
             if not sep or network_of(label) not in allowed:
                 parser.error(f"{item!r}: give TRAINED_ON[+TAG]=EXPERIMENT_DIR with TRAINED_ON one of {allowed}")
-            sources.append((label, Path(path)))
+            head, at, iteration = path.rpartition("@")
+            if at and not iteration.isdigit():
+                parser.error(f"{item!r}: @{iteration} is not an iteration (EXPERIMENT_DIR@ITERATION)")
+            sources.append((label, Path(head if at else path), int(iteration) if at else None))
         if args.command == "run":
             run(sources, args.episodes, add=args.add)
         else:
-            progress(sources, args.episodes)
+            progress([(label, path) for label, path, _ in sources], args.episodes)
         return 0
     return report(args.check)
 
