@@ -87,17 +87,11 @@ def targets() -> dict[str, dict]:
 FAMILY = "family"
 
 
-def saved_iteration(checkpoint: Path) -> int:
-    """The training iteration an RLlib checkpoint directory holds (its ``algorithm_state.pkl``)."""
-    import pickle
-
-    with open(checkpoint / "algorithm_state.pkl", "rb") as f:
-        return int(pickle.load(f)["training_iteration"])
-
-
 def pick_checkpoint(trial_dir: Path, iteration: int | None) -> tuple[Path, int]:
     """The trial's checkpoint of ``iteration`` (None: its latest) and the iteration it holds."""
-    saved = {saved_iteration(c): c for c in trial_dir.glob("checkpoint_*")}
+    from rllib_ext.checkpoints import checkpoints_by_iteration
+
+    saved = checkpoints_by_iteration(trial_dir)
     if not saved:
         raise SystemExit(f"{trial_dir}: no checkpoint")
     if iteration is None:

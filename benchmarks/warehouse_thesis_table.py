@@ -74,43 +74,83 @@ def _curve(trial: Path) -> dict[str, list]:
     }
 
 
+def _run_spec(run: str) -> tuple[Path, int | None]:
+    """``RUN_DIR`` or ``RUN_DIR@ITERATION`` -> (the run directory, the checkpoint's iteration or None: the latest)."""
+    head, at, iteration = run.rpartition("@")
+    if not at:
+        return Path(run), None
+    if not iteration.isdigit():
+        raise SystemExit(f"{run!r}: @{iteration} is not an iteration (RUN_DIR@ITERATION)")
+    return Path(head), int(iteration)
+
+
+def _checkpoint(trial: Path, iteration: int | None, run: str) -> tuple[Path, int]:
+    """The trial's kept checkpoint of ``iteration`` (None: the latest) and the iteration it holds."""
+    from rllib_ext.checkpoints import checkpoints_by_iteration
+
+    kept = checkpoints_by_iteration(trial)
+    if not kept:
+        raise SystemExit(f"{run}: no checkpoint_* in {trial}")
+    if iteration is None:
+        iteration = max(kept)
+    if iteration not in kept:
+        raise SystemExit(f"{run}: no checkpoint of iteration {iteration} in {trial} (kept: {sorted(kept)})")
+    return kept[iteration], iteration
+
+
+def _policy_of(checkpoint: Path):
+    """(experiment, model section, the hierarchy env, the modules) of a warehouse checkpoint."""
+    import rllib_ext.training  # noqa: F401  (registers the domains)
+    from envs.warehouse.hierarchy import WarehouseHierarchy
+    from rllib_ext.checkpoints import load_experiment, load_module
+    from rllib_ext.warehouse.config import hierarchy_config, model_section
+
+    experiment = load_experiment(checkpoint)
+    model = model_section(experiment)
+    env = WarehouseHierarchy(experiment.env.config, hierarchy_config(model))
+    needed = ("manager", "agv", "picker") if env.hierarchical else ("agv", "picker")
+    return experiment, model, env, {mid: load_module(checkpoint, mid) for mid in needed}
+
+
+def _play(env, modules, seeds: list[int], mode: str, seed: int, label: str) -> tuple[list[dict], list, float]:
+    """Per-episode metrics, per-episode picker sector counts and the wall-clock of ``modules`` on ``seeds``."""
+    from envs.warehouse import sector_vectors
+    from rllib_ext.warehouse.deploy import run_episode
+    from rllib_ext.warehouse.evaluation import ModulesPolicy
+
+    policy = ModulesPolicy(modules, explore=mode == "sampled", seed=seed)
+    t0, per_episode, counts = time.perf_counter(), [], []
+    for k, s in enumerate(seeds):
+        run_episode(env, policy, s)
+        per_episode.append(env.core.metrics())
+        counts.append(sector_vectors(env.core, env.core.completion_counts()).astype(int).tolist())
+        print(f"{label} {mode}: episode {k + 1}/{len(seeds)}", file=sys.stderr, flush=True)
+    return per_episode, counts, time.perf_counter() - t0
+
+
 def cmd_collect(args) -> None:
     import torch
     from warehouse_hsnac import trial_dir  # benchmarks/ is on sys.path when run as a script
 
-    import rllib_ext.training  # noqa: F401  (registers the domains)
     from envs.common.stats import episode_seeds
-    from envs.warehouse import sector_vectors
-    from envs.warehouse.hierarchy import WarehouseHierarchy
-    from rllib_ext.checkpoints import load_experiment, load_module
     from rllib_ext.export import export
-    from rllib_ext.warehouse.config import hierarchy_config, model_section
-    from rllib_ext.warehouse.deploy import run_episode
-    from rllib_ext.warehouse.evaluation import ModulesPolicy
 
     torch.set_num_threads(1)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     seeds = episode_seeds(args.seed, args.episodes)
-    for run in args.runs:
-        trial = trial_dir(Path(run))
-        checkpoints = sorted(trial.glob("checkpoint_*"), key=lambda p: p.name)
-        if not checkpoints:
-            raise SystemExit(f"{run}: no checkpoint_* in {trial}")
-        checkpoint = checkpoints[-1]
-        experiment = load_experiment(checkpoint)
-        model = model_section(experiment)
-        env = WarehouseHierarchy(experiment.env.config, hierarchy_config(model))
-        needed = ("manager", "agv", "picker") if env.hierarchical else ("agv", "picker")
-        modules = {mid: load_module(checkpoint, mid) for mid in needed}
-        curve = _curve(trial)
-        # Tune numbers the checkpoints it saves every `checkpoint_every` iterations 0, 1, ...; a run stopped
-        # early has no checkpoint at its last iteration
-        every = experiment.sections["training"].checkpoint_every
-        saved_at = min(curve["iteration"][-1], every * (int(checkpoint.name.split("_")[-1]) + 1))
+    for spec in args.runs:
+        run, at = _run_spec(spec)
+        trial = trial_dir(run)
+        checkpoint, saved_at = _checkpoint(trial, at, spec)
+        experiment, model, env, modules = _policy_of(checkpoint)
+        full = _curve(trial)
+        # the training curve up to the evaluated checkpoint (a run trained on past it keeps its later rows)
+        keep = sum(i <= saved_at for i in full["iteration"])
+        curve = {k: v[:keep] for k, v in full.items()}
         record = {
             # one file per run and evaluated iteration: a run trained on in parts is evaluated at each
-            "run": f"{Path(run).name}_it{saved_at}",
+            "run": f"{run.name}_it{saved_at}",
             "method": model.hierarchy.upper(),
             "training_seed": experiment.sections["training"].seed,
             "target_layout": model.target_layout,
@@ -125,16 +165,10 @@ def cmd_collect(args) -> None:
             "curve": curve,
         }
         for mode in args.modes:
-            policy = ModulesPolicy(modules, explore=mode == "sampled", seed=args.seed)
-            t0, per_episode, counts = time.perf_counter(), [], []
-            for k, s in enumerate(seeds):
-                run_episode(env, policy, s)
-                per_episode.append(env.core.metrics())
-                counts.append(sector_vectors(env.core, env.core.completion_counts()).astype(int).tolist())
-                print(f"{record['run']} {mode}: episode {k + 1}/{len(seeds)}", file=sys.stderr, flush=True)
+            per_episode, counts, wall = _play(env, modules, seeds, mode, args.seed, record["run"])
             record[mode] = per_episode
             record[f"{mode}_picker_sector_counts"] = counts
-            record[f"{mode}_wall_s"] = time.perf_counter() - t0
+            record[f"{mode}_wall_s"] = wall
         # the evaluated actors, actor-only (a test replays greedy episodes from them without Ray)
         art = out / "artefacts" / record["run"]
         if art.exists():
@@ -144,6 +178,62 @@ def cmd_collect(args) -> None:
         path = out / f"{record['run']}.json"
         path.write_text(json.dumps(record, indent=1) + "\n")
         print(f"wrote {path}", flush=True)
+
+
+#: Validation episodes (choosing a run's checkpoint): ``episode_seeds(VALIDATION_SEED, n)``, not the test seeds.
+VALIDATION_SEED = 20_000
+VALIDATION_FILE = "validation.json"
+
+
+def cmd_validate(args) -> None:
+    """Every kept checkpoint of each run, sampled, on the validation episodes; ``OUT/validation.json``.
+
+    Written after each checkpoint, so an interrupted run keeps what is done; checkpoints already in
+    the file are skipped. The report chooses each run's checkpoint by its validation picker pick rate.
+    """
+    import torch
+    from warehouse_hsnac import trial_dir  # benchmarks/ is on sys.path when run as a script
+
+    from envs.common.stats import episode_seeds
+    from rllib_ext.checkpoints import checkpoints_by_iteration
+
+    torch.set_num_threads(1)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / VALIDATION_FILE
+    data = json.loads(path.read_text()) if path.exists() else {}
+    if data and (data["seed"], data["episodes"]) != (args.seed, args.episodes):
+        raise SystemExit(f"{path}: made with --seed {data['seed']} --episodes {data['episodes']}; use those")
+    data |= {"seed": args.seed, "episodes": args.episodes, "mode": "sampled"}
+    runs = data.setdefault("runs", {})
+    seeds = episode_seeds(args.seed, args.episodes)
+    for run in map(Path, args.runs):
+        trial = trial_dir(run)
+        entry = runs.setdefault(run.name, {"checkpoints": {}})
+        for iteration, checkpoint in checkpoints_by_iteration(trial).items():
+            if str(iteration) in entry["checkpoints"]:
+                continue
+            _, _, env, modules = _policy_of(checkpoint)
+            per_episode, _, wall = _play(env, modules, seeds, "sampled", args.seed, f"{run.name}@{iteration}")
+            entry["checkpoints"][str(iteration)] = {
+                "checkpoint": checkpoint.name,
+                "sampled": per_episode,
+                "wall_s": wall,
+            }
+            path.write_text(json.dumps(data, indent=1) + "\n")
+            print(f"{run.name}@{iteration}: {np.mean([m['picker_pick_rate'] for m in per_episode]):.2f}", flush=True)
+    print(f"wrote {path}", flush=True)
+
+
+def chosen_on_validation(validation: dict) -> dict[str, int]:
+    """Run name -> the iteration of its kept checkpoint with the highest mean validation picker pick rate."""
+    return {
+        run: max(
+            entry["checkpoints"],
+            key=lambda it: np.mean([m["picker_pick_rate"] for m in entry["checkpoints"][it]["sampled"]]),
+        )
+        for run, entry in validation.get("runs", {}).items()
+    }
 
 
 def cmd_baselines(args) -> None:
@@ -172,7 +262,11 @@ def _cells(per_episode: list[dict]) -> list[str]:
 
 def _load(raw: Path) -> tuple[dict, list[dict]]:
     base = json.loads((raw / "baselines.json").read_text())
-    runs = [json.loads(p.read_text()) for p in sorted(raw.glob("*.json")) if p.name != "baselines.json"]
+    runs = [
+        json.loads(p.read_text())
+        for p in sorted(raw.glob("*.json"))
+        if p.name not in ("baselines.json", VALIDATION_FILE)
+    ]
     runs.sort(key=lambda r: (r["method"], _iteration(r), r["training_seed"]))
     return base, runs
 
@@ -280,7 +374,62 @@ def save_curves(raw: Path, base: dict, runs: list[dict], window: int = 5) -> Pat
     return path
 
 
-def tables(base: dict, runs: list[dict]) -> str:
+def _group_row(label: str, group: list[dict], mode: str, pdm: float, fm: float) -> str | None:
+    """One row of the seed-mean table: ``group``'s runs (one per seed) in ``mode``."""
+    means = [float(np.mean([m["picker_pick_rate"] for m in r[mode]])) for r in group if mode in r]
+    if not means:
+        return None
+    mean, std = float(np.mean(means)), float(np.std(means, ddof=1)) if len(means) > 1 else float("nan")
+    return (
+        f"| {label}, {mode} | {', '.join(str(r['training_seed']) for r in group)} | "
+        f"{mean:.2f} ± {std:.2f} | "
+        f"{mean / pdm - 1:+.1%} | {mean / fm - 1:+.1%} | "
+        f"{', '.join(str(r.get('checkpoint_iteration', r['iterations'])) for r in group)} | "
+        f"{', '.join(format(r['episodes_trained'], '.0f') for r in group)} | "
+        f"{', '.join(format(r['training_wall_s'], '.0f') for r in group)} |"
+    )
+
+
+def _chosen_runs(validation: dict, runs: list[dict]) -> dict[str, list[dict]]:
+    """Method -> the test records of each run's checkpoint chosen on validation (SystemExit: one is missing)."""
+    by_name = {r["run"]: r for r in runs}
+    out: dict[str, list[dict]] = {}
+    for run, iteration in chosen_on_validation(validation).items():
+        record = by_name.get(f"{run}_it{iteration}")
+        if record is None:
+            raise SystemExit(
+                f"{run}: its checkpoint chosen on validation (iteration {iteration}) has no test record; "
+                f"run `collect RUN_DIR@{iteration}`"
+            )
+        out.setdefault(record["method"], []).append(record)
+    return {m: sorted(g, key=lambda r: r["training_seed"]) for m, g in out.items()}
+
+
+def _validation_table(validation: dict) -> list[str]:
+    if not validation:
+        return []
+    chosen = chosen_on_validation(validation)
+    lines = [
+        "",
+        f"Checkpoint choice on validation episodes (`episode_seeds({validation['seed']}, {validation['episodes']})`, "
+        "not the test episodes), sampled: every checkpoint each run kept (Tune keeps the best few by the training "
+        "metric and the latest). The chosen one has the highest mean picker pick rate; mean ± 95 % CI over the "
+        "episodes.",
+        "",
+        "| run | iteration | validation picker pick rate | completed | chosen |",
+        "|---|---|---|---|---|",
+    ]
+    for run, entry in validation["runs"].items():
+        for it in sorted(entry["checkpoints"], key=int):
+            eps = entry["checkpoints"][it]["sampled"]
+            rates = [m["picker_pick_rate"] for m in eps]
+            done = float(np.mean([m["completed"] for m in eps]))
+            mark = "**chosen**" if chosen[run] == it else ""
+            lines.append(f"| {run} | {it} | {np.mean(rates):.2f} ± {ci95(rates):.2f} | {done:.2f} | {mark} |")
+    return lines
+
+
+def tables(base: dict, runs: list[dict], validation: dict | None = None) -> str:
     pdm = float(np.mean([m["picker_pick_rate"] for m in base["pdm"]]))
     fm = float(np.mean([m["picker_pick_rate"] for m in base["fm"]]))
     n_eval = len(base["pdm"])
@@ -325,21 +474,17 @@ def tables(base: dict, runs: list[dict]) -> str:
         "iterations (of the evaluated checkpoint) | episodes trained per seed | training wall-clock per seed (s) |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    for method, iteration in dict.fromkeys((r["method"], _iteration(r)) for r in runs):
-        group = [r for r in runs if (r["method"], _iteration(r)) == (method, iteration)]
+    groups = [
+        (f"{method} ({iteration} it.)", [r for r in runs if (r["method"], _iteration(r)) == (method, iteration)])
+        for method, iteration in dict.fromkeys((r["method"], _iteration(r)) for r in runs)
+    ]
+    groups += [(f"{m} (checkpoint chosen on validation)", g) for m, g in _chosen_runs(validation or {}, runs).items()]
+    for label, group in groups:
         for mode in ("sampled", "greedy"):
-            means = [float(np.mean([m["picker_pick_rate"] for m in r[mode]])) for r in group if mode in r]
-            if not means:
-                continue
-            mean, std = float(np.mean(means)), float(np.std(means, ddof=1)) if len(means) > 1 else float("nan")
-            lines.append(
-                f"| {method} ({iteration} it.), {mode} | {', '.join(str(r['training_seed']) for r in group)} | "
-                f"{mean:.2f} ± {std:.2f} | "
-                f"{mean / pdm - 1:+.1%} | {mean / fm - 1:+.1%} | "
-                f"{', '.join(str(r.get('checkpoint_iteration', r['iterations'])) for r in group)} | "
-                f"{', '.join(format(r['episodes_trained'], '.0f') for r in group)} | "
-                f"{', '.join(format(r['training_wall_s'], '.0f') for r in group)} |"
-            )
+            row = _group_row(label, group, mode, pdm, fm)
+            if row is not None:
+                lines.append(row)
+    lines += _validation_table(validation or {})
     lines += _similarity_table(base, runs)
     return "\n".join(lines) + "\n"
 
@@ -352,7 +497,8 @@ def cmd_report(args) -> int:
     _, tail = rest.split(END, 1)
     raw = Path(args.raw)
     base, runs = _load(raw)  # once: the tables and both figures read the same files
-    new = head + BEGIN + "\n" + tables(base, runs) + END + tail
+    validation = json.loads((raw / VALIDATION_FILE).read_text()) if (raw / VALIDATION_FILE).exists() else None
+    new = head + BEGIN + "\n" + tables(base, runs, validation) + END + tail
     if args.check:
         if new != page:
             print(f"{PAGE} disagrees with {args.raw}: rerun without --check", file=sys.stderr)
@@ -375,6 +521,11 @@ def main() -> int:
     c.add_argument("--seed", type=int, default=0)
     c.add_argument("--modes", nargs="+", default=["sampled", "greedy"], choices=["sampled", "greedy"])
     c.add_argument("--out", required=True)
+    v = sub.add_parser("validate")
+    v.add_argument("runs", nargs="+")
+    v.add_argument("--episodes", type=int, default=20)
+    v.add_argument("--seed", type=int, default=VALIDATION_SEED)
+    v.add_argument("--out", required=True)
     b = sub.add_parser("baselines")
     b.add_argument("config")
     b.add_argument("--episodes", type=int, default=50)
@@ -387,6 +538,8 @@ def main() -> int:
     os.chdir(REPO)
     if args.cmd == "collect":
         cmd_collect(args)
+    elif args.cmd == "validate":
+        cmd_validate(args)
     elif args.cmd == "baselines":
         cmd_baselines(args)
     else:

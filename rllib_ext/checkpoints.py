@@ -47,6 +47,27 @@ def load_experiment(checkpoint: str | Path) -> exp_mod.Experiment:
     return exp_mod.validate(raw, meta)
 
 
+def saved_iteration(checkpoint: str | Path) -> int:
+    """The training iteration an RLlib checkpoint holds (``algorithm_state.pkl``); ConfigError if unreadable.
+
+    Tune numbers a trial's checkpoint directories 0, 1, ... in the order it saved them, which says the
+    iteration only while every save came ``checkpoint_every`` iterations after the last; this reads it.
+    """
+    import pickle
+
+    path = Path(checkpoint, "algorithm_state.pkl")
+    try:
+        with open(path, "rb") as f:
+            return int(pickle.load(f)["training_iteration"])
+    except (OSError, EOFError, pickle.UnpicklingError, KeyError, TypeError, ValueError) as err:
+        raise ConfigError(f"{path}: cannot read the checkpoint's training_iteration ({err})") from None
+
+
+def checkpoints_by_iteration(trial: str | Path) -> dict[int, Path]:
+    """``{iteration: checkpoint directory}`` of the checkpoints kept in a trial directory."""
+    return dict(sorted((saved_iteration(c), c) for c in Path(trial).glob("checkpoint_*") if c.is_dir()))
+
+
 def module_ids(checkpoint: str | Path) -> list[str]:
     """The RLModule ids stored in ``checkpoint``."""
     root = Path(checkpoint, MODULES_SUBDIR)
