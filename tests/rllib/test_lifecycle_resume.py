@@ -230,6 +230,17 @@ def test_resume_with_more_iterations_trains_a_finished_trial_on_from_its_checkpo
     assert yaml.safe_load((exp_dir / "coopmarl_experiment.yaml").read_text())["training"]["iterations"] == 4
     assert json.loads((trial_dir / "params.json").read_text())["coopmarl_experiment"]["training"]["iterations"] == 4
 
+    # the kept checkpoints say which iteration they hold (the tables pick one by iteration, not by directory number)
+    from envs.common.config import ConfigError
+    from rllib_ext.checkpoints import checkpoints_by_iteration, saved_iteration
+
+    kept = checkpoints_by_iteration(trial_dir)
+    assert max(kept) == 4 and set(kept) <= {1, 2, 3, 4} and kept[4].parent == trial_dir
+    (kept[4].parent / "checkpoint_broken").mkdir()
+    with pytest.raises(ConfigError, match="checkpoint_broken/algorithm_state.pkl: cannot read"):
+        saved_iteration(kept[4].parent / "checkpoint_broken")
+    (kept[4].parent / "checkpoint_broken").rmdir()
+
     again = tune(cfg, "--resume", "--set", "training.iterations=4")  # nothing left to train
     assert again.returncode == 0, again.stderr[-3000:]
     assert len(trial_rows(trial_dir)) == 4 and "trains on" not in again.stderr
