@@ -87,28 +87,15 @@ def targets() -> dict[str, dict]:
 FAMILY = "family"
 
 
-def pick_checkpoint(trial_dir: Path, iteration: int | None) -> tuple[Path, int]:
-    """The trial's checkpoint of ``iteration`` (None: its latest) and the iteration it holds."""
-    from rllib_ext.checkpoints import checkpoints_by_iteration
-
-    saved = checkpoints_by_iteration(trial_dir)
-    if not saved:
-        raise SystemExit(f"{trial_dir}: no checkpoint")
-    if iteration is None:
-        iteration = max(saved)
-    if iteration not in saved:
-        raise SystemExit(f"{trial_dir}: no checkpoint of iteration {iteration} (kept: {sorted(saved)})")
-    return saved[iteration], iteration
-
-
 def run(sources: list[tuple[str, Path, int | None]], episodes: int, add: bool = False) -> None:
     import yaml
 
-    from envs.common.config import from_mapping
+    from envs.common.config import ConfigError, from_mapping
     from envs.common.stats import episode_seeds
     from envs.maintenance import MaintenanceConfig, MaintenanceCore
     from envs.maintenance.evaluation import run_episode
     from envs.maintenance.heuristics import corrective, preventive
+    from rllib_ext.checkpoints import checkpoint_of_iteration
     from rllib_ext.export import export
     from rllib_ext.guards import iteration_rows
     from rllib_ext.maintenance.deploy import ExportedPolicy
@@ -133,7 +120,10 @@ def run(sources: list[tuple[str, Path, int | None]], episodes: int, add: bool = 
             knobs = {k: v for k, v in grid.items() if k != "training.seed"}
             # the checkpoint of iteration `at` (default: the latest) and the training rows up to it, one per
             # iteration (a resumed trial logs again the iterations after its checkpoint; the last row counts)
-            checkpoint, iteration = pick_checkpoint(params.parent, at)
+            try:
+                checkpoint, iteration = checkpoint_of_iteration(params.parent, at)
+            except ConfigError as err:
+                raise SystemExit(str(err)) from None
             logged = iteration_rows(params.parent)
             rows = [logged[i] for i in sorted(logged) if i <= iteration]
             trials.append(

@@ -84,18 +84,15 @@ def _run_spec(run: str) -> tuple[Path, int | None]:
     return Path(head), int(iteration)
 
 
-def _checkpoint(trial: Path, iteration: int | None, run: str) -> tuple[Path, int]:
-    """The trial's kept checkpoint of ``iteration`` (None: the latest) and the iteration it holds."""
-    from rllib_ext.checkpoints import checkpoints_by_iteration
+def _checkpoint(trial: Path, iteration: int | None) -> tuple[Path, int]:
+    """:func:`rllib_ext.checkpoints.checkpoint_of_iteration`, its error as the exit message."""
+    from envs.common.config import ConfigError
+    from rllib_ext.checkpoints import checkpoint_of_iteration
 
-    kept = checkpoints_by_iteration(trial)
-    if not kept:
-        raise SystemExit(f"{run}: no checkpoint_* in {trial}")
-    if iteration is None:
-        iteration = max(kept)
-    if iteration not in kept:
-        raise SystemExit(f"{run}: no checkpoint of iteration {iteration} in {trial} (kept: {sorted(kept)})")
-    return kept[iteration], iteration
+    try:
+        return checkpoint_of_iteration(trial, iteration)
+    except ConfigError as err:
+        raise SystemExit(str(err)) from None
 
 
 def _policy_of(checkpoint: Path):
@@ -142,7 +139,7 @@ def cmd_collect(args) -> None:
     for spec in args.runs:
         run, at = _run_spec(spec)
         trial = trial_dir(run)
-        checkpoint, saved_at = _checkpoint(trial, at, spec)
+        checkpoint, saved_at = _checkpoint(trial, at)
         experiment, model, env, modules = _policy_of(checkpoint)
         full = _curve(trial)
         # the training curve up to the evaluated checkpoint (a run trained on past it keeps its later rows)

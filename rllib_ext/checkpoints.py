@@ -68,6 +68,21 @@ def checkpoints_by_iteration(trial: str | Path) -> dict[int, Path]:
     return dict(sorted((saved_iteration(c), c) for c in Path(trial).glob("checkpoint_*") if c.is_dir()))
 
 
+def checkpoint_of_iteration(trial: str | Path, iteration: int | None = None) -> tuple[Path, int]:
+    """The trial's kept checkpoint of ``iteration`` (None: its latest) and the iteration it holds.
+
+    ConfigError naming the trial and the kept iterations when there is no such checkpoint.
+    """
+    kept = checkpoints_by_iteration(trial)
+    if not kept:
+        raise ConfigError(f"{trial}: no checkpoint_* kept in this trial directory")
+    if iteration is None:
+        iteration = max(kept)
+    if iteration not in kept:
+        raise ConfigError(f"{trial}: no checkpoint of iteration {iteration} (kept: {sorted(kept)})")
+    return kept[iteration], iteration
+
+
 def module_ids(checkpoint: str | Path) -> list[str]:
     """The RLModule ids stored in ``checkpoint``."""
     root = Path(checkpoint, MODULES_SUBDIR)
