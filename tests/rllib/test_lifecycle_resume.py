@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -232,10 +233,13 @@ def test_resume_with_more_iterations_trains_a_finished_trial_on_from_its_checkpo
 
     # the kept checkpoints say which iteration they hold (the tables pick one by iteration, not by directory number)
     from envs.common.config import ConfigError
-    from rllib_ext.checkpoints import checkpoints_by_iteration, saved_iteration
+    from rllib_ext.checkpoints import checkpoint_of_iteration, checkpoints_by_iteration, saved_iteration
 
     kept = checkpoints_by_iteration(trial_dir)
     assert max(kept) == 4 and set(kept) <= {1, 2, 3, 4} and kept[4].parent == trial_dir
+    assert checkpoint_of_iteration(trial_dir) == (kept[4], 4)
+    with pytest.raises(ConfigError, match=re.escape(f"no checkpoint of iteration 7 (kept: {sorted(kept)})")):
+        checkpoint_of_iteration(trial_dir, 7)
     (kept[4].parent / "checkpoint_broken").mkdir()
     with pytest.raises(ConfigError, match="checkpoint_broken/algorithm_state.pkl: cannot read"):
         saved_iteration(kept[4].parent / "checkpoint_broken")
