@@ -176,7 +176,11 @@ def test_committed_warehouse_actors_reproduce_their_greedy_episodes():
     from rllib_ext.warehouse.deploy import ExportedWarehousePolicy, run_episode
 
     data = REPO / "docs" / "results" / "warehouse" / "thesis_fast"
-    runs = [json.loads(p.read_text()) for p in sorted(data.glob("*.json")) if p.name != "baselines.json"]
+    runs = [
+        json.loads(p.read_text())
+        for p in sorted(data.glob("*.json"))
+        if p.name not in ("baselines.json", "validation.json")
+    ]
     assert len(runs) >= 3, "three training seeds committed"
     for run in runs:
         art = data / run["artefact"]
