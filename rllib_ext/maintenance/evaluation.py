@@ -187,7 +187,7 @@ def evaluate_maintenance(
         "seed": seed,
         "checkpoint": str(checkpoint),
         "num_assets": config.num_assets,
-        "trained_num_assets": experiment.env.config.num_assets,
+        "trained_num_assets": experiment.env.config.layout_network().num_assets,  # a family: its largest
         "metrics": summarise(per_episode),
         "baselines": {name: summarise(run_baseline(config, name, seeds)) for name in heuristics},
     }

@@ -89,6 +89,8 @@ def test_an_actor_trained_on_a_family_saw_every_size_and_runs_on_networks_outsid
         assert results[n][0] == results[n][1]
         evaluated = coopmarl("evaluate", summary["latest_checkpoint"], "--env", str(env), "--episodes", "2", "--json")
         assert evaluated.returncode == 0, evaluated.stderr[-3000:]
+        report = json.loads(evaluated.stdout.strip().splitlines()[-1])
+        assert report["num_assets"] == n and report["trained_num_assets"] == 14  # as infer says it
 
     # without a network there is nothing to run on: exit 2 naming the key
     for cmd in (("infer", str(art)), ("evaluate", summary["latest_checkpoint"])):
