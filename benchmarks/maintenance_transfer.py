@@ -21,7 +21,9 @@ every policy on every target, per training network and seed) and the exported
 actors under ``artefacts/<label>/seed<N>/``; ``run --add`` adds rows to it (new labels only, the same
 test episodes; the rows and heuristics already there are kept as they are). ``family`` labels a sweep
 trained on a family of networks (``env.config.family``, ``transfer_family.yaml``); ``DIR@ITERATION`` evaluates each
-trial's checkpoint of that iteration rather than its latest (a sweep trained on in parts); ``progress`` runs every kept checkpoint of a
+trial's checkpoint of that iteration rather than its latest (a sweep trained on in parts), ``DIR@val`` (a family-trained
+sweep) each trial's kept checkpoint chosen on validation episodes of its family
+(:func:`family_checkpoint_on_validation`); ``progress`` runs every kept checkpoint of a
 sweep greedily on its training network beside preventive (the training curve of the
 policy that would be deployed; ``progress.json`` and ``progress.png``); ``report`` rewrites
 the tables in ``docs/results/maintenance_transfer.md`` from them (``--check``: exit 1 when the
@@ -87,7 +89,7 @@ def targets() -> dict[str, dict]:
 FAMILY = "family"
 
 
-def run(sources: list[tuple[str, Path, int | None]], episodes: int, add: bool = False) -> None:
+def run(sources: list[tuple[str, Path, int | str | None]], episodes: int, add: bool = False) -> None:
     import yaml
 
     from envs.common.config import ConfigError, from_mapping
@@ -120,10 +122,15 @@ def run(sources: list[tuple[str, Path, int | None]], episodes: int, add: bool = 
             knobs = {k: v for k, v in grid.items() if k != "training.seed"}
             # the checkpoint of iteration `at` (default: the latest) and the training rows up to it, one per
             # iteration (a resumed trial logs again the iterations after its checkpoint; the last row counts)
-            try:
-                checkpoint, iteration = checkpoint_of_iteration(params.parent, at)
-            except ConfigError as err:
-                raise SystemExit(str(err)) from None
+            chosen = None
+            if at == "val":  # each trial's checkpoint chosen on validation episodes of its family
+                env_config = from_mapping(MaintenanceConfig, setup["env"]["config"], prefix="env.config")
+                checkpoint, iteration, chosen = family_checkpoint_on_validation(params.parent, env_config)
+            else:
+                try:
+                    checkpoint, iteration = checkpoint_of_iteration(params.parent, at)
+                except ConfigError as err:
+                    raise SystemExit(str(err)) from None
             logged = iteration_rows(params.parent)
             rows = [logged[i] for i in sorted(logged) if i <= iteration]
             trials.append(
@@ -142,6 +149,7 @@ def run(sources: list[tuple[str, Path, int | None]], episodes: int, add: bool = 
                     "train_time_s": rows[-1]["time_total_s"],
                     # the training curve (sampled, exploring episodes), one entry per iteration
                     "curve": [{k: r["env_runners"].get(k) for k in (*METRICS, "episode_return_mean")} for r in rows],
+                    **({"checkpoint_validation": chosen} if chosen else {}),
                 }
             )
     validation = choose_on_validation(trials)
@@ -271,6 +279,105 @@ def choose_on_validation(trials: list[dict]) -> dict:
         out["networks"][label] = result
         print(f"{label}: chose {result['chosen']!r} on validation", file=sys.stderr)
     return out
+
+
+def family_checkpoint_on_validation(trial_dir: Path, env_config) -> tuple[Path, int, dict]:
+    """A family-trained trial's kept checkpoint chosen on validation episodes of its own family.
+
+    Episode ``k`` of ``VAL_EPISODES`` runs on a network drawn from ``env_config.family`` with
+    ``numpy.random.default_rng(VAL_SEED + k)`` and the episode seed ``episode_seeds(VAL_SEED, ...)[k]``,
+    the same for every checkpoint and for preventive. Visits are counted per asset (the networks' sizes
+    differ). The chosen checkpoint has the highest mean availability among those at no more visits per
+    asset than preventive, else the highest availability. Returns (checkpoint, iteration, the record).
+    """
+    import tempfile
+
+    import numpy as np
+
+    from envs.common.stats import episode_seeds
+    from envs.maintenance import MaintenanceCore
+    from envs.maintenance.evaluation import run_episode
+    from envs.maintenance.heuristics import preventive
+    from rllib_ext.checkpoints import checkpoints_by_iteration
+    from rllib_ext.export import export
+    from rllib_ext.maintenance.deploy import ExportedPolicy
+
+    family = env_config.family
+    if family is None:
+        raise SystemExit(f"{trial_dir}: @val chooses among the checkpoints of a family-trained trial only")
+    seeds = episode_seeds(VAL_SEED, VAL_EPISODES)
+    networks = [family.draw(env_config, np.random.default_rng(VAL_SEED + k)) for k in range(VAL_EPISODES)]
+    cores = {net: MaintenanceCore(net) for net in networks}
+
+    def score(policy_for) -> dict[str, float]:
+        ms = [(net, run_episode(cores[net], policy_for(net), s).metrics()) for net, s in zip(networks, seeds)]
+        return {
+            "availability": float(np.mean([m["availability"] for _, m in ms])),
+            "visits_per_asset": float(np.mean([m["maintenance_frequency"] / net.num_assets for net, m in ms])),
+        }
+
+    record: dict = {
+        "episodes": VAL_EPISODES,
+        "seed": VAL_SEED,
+        "sizes": [net.num_assets for net in networks],
+        "preventive": score(lambda net: preventive),
+        "checkpoints": {},
+    }
+    kept = checkpoints_by_iteration(trial_dir)
+    with tempfile.TemporaryDirectory() as tmp:
+        for iteration, checkpoint in kept.items():
+            art = Path(tmp) / str(iteration)
+            export(checkpoint, art)
+            policies: dict[int, ExportedPolicy] = {}
+
+            def policy_for(net, art=art, policies=policies):
+                if net.num_assets not in policies:
+                    policies[net.num_assets] = ExportedPolicy(art, num_assets=net.num_assets)
+                return policies[net.num_assets]
+
+            record["checkpoints"][str(iteration)] = score(policy_for)
+    bar = record["preventive"]["visits_per_asset"]
+    feasible = [it for it, v in record["checkpoints"].items() if v["visits_per_asset"] <= bar]
+    pool = feasible or list(record["checkpoints"])
+    chosen = max(pool, key=lambda it: record["checkpoints"][it]["availability"])
+    record["chosen"] = int(chosen)
+    record["chosen_among"] = "checkpoints at no more visits than preventive" if feasible else "all (none feasible)"
+    print(f"{trial_dir.name}: chose iteration {chosen} on family validation episodes", file=sys.stderr)
+    return kept[int(chosen)], int(chosen), record
+
+
+def checkpoint_validation_table(raw: dict) -> str:
+    """Per row chosen with ``@val``: each kept checkpoint's validation availability / visits per asset per seed."""
+    lines: list[str] = []
+    for label in dict.fromkeys(t["row"] for t in raw["trials"] if "checkpoint_validation" in t):
+        mine = sorted((t for t in raw["trials"] if t["row"] == label), key=lambda t: t["seed"])
+        first = mine[0]["checkpoint_validation"]
+        its = sorted({int(i) for t in mine for i in t["checkpoint_validation"]["checkpoints"]})
+        lines += [
+            "",
+            f"Checkpoint chosen on validation for the row {row_title(raw, label)}: per seed, each kept checkpoint on "
+            f"{first['episodes']} validation episodes of the training family (networks drawn with seeds from "
+            f"{first['seed']}, sizes {min(first['sizes'])}–{max(first['sizes'])}), availability / visits per asset "
+            "per step; chosen: the highest availability at no more visits than preventive (bold).",
+            "",
+            "| iteration | " + " | ".join(f"seed {t['seed']}" for t in mine) + " |",
+            "|---|" + "---|" * len(mine),
+            "| preventive | "
+            + " | ".join(
+                f"{t['checkpoint_validation']['preventive']['availability']:.4f} / "
+                f"{t['checkpoint_validation']['preventive']['visits_per_asset']:.4f}"
+                for t in mine
+            )
+            + " |",
+        ]
+        for it in its:
+            cells = []
+            for t in mine:
+                v = t["checkpoint_validation"]["checkpoints"].get(str(it))
+                cell = f"{v['availability']:.4f} / {v['visits_per_asset']:.4f}" if v else "–"
+                cells.append(f"**{cell}**" if v and t["checkpoint_validation"]["chosen"] == it else cell)
+            lines.append(f"| {it} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + ("\n" if lines else "")
 
 
 def validation_table(raw: dict) -> str:
@@ -604,7 +711,7 @@ def progress_figure(data: dict, path: Path) -> None:
 
 def report(check: bool) -> int:
     raw = json.loads(RAW.read_text())
-    body = f"{table(raw)}{validation_table(raw)}"
+    body = f"{table(raw)}{validation_table(raw)}{checkpoint_validation_table(raw)}"
     status = rewrite_between(DOC, BEGIN, END, body, check, "run benchmarks/maintenance_transfer.py report")
     if PROGRESS.exists():
         data = json.loads(PROGRESS.read_text())
@@ -626,7 +733,8 @@ def main() -> int:
         metavar="TRAINED_ON[+TAG]=EXPERIMENT_DIR[@ITERATION]",
         help="a finished sweep labelled by the network it was trained on and an optional row tag, "
         "e.g. star-9=results/transfer_star star-9+graph=results/transfer_star_graph; @ITERATION runs "
-        "each trial's checkpoint of that iteration instead of its latest",
+        "each trial's checkpoint of that iteration instead of its latest; @val (a family-trained sweep) the one "
+        "chosen on validation episodes of its family",
     )
     p.add_argument("--episodes", type=int, default=20, help="evaluation episodes per policy and target")
     p.add_argument(
@@ -646,9 +754,10 @@ def main() -> int:
             if not sep or network_of(label) not in allowed:
                 parser.error(f"{item!r}: give TRAINED_ON[+TAG]=EXPERIMENT_DIR with TRAINED_ON one of {allowed}")
             head, at, iteration = path.rpartition("@")
-            if at and not iteration.isdigit():
-                parser.error(f"{item!r}: @{iteration} is not an iteration (EXPERIMENT_DIR@ITERATION)")
-            sources.append((label, Path(head if at else path), int(iteration) if at else None))
+            if at and not (iteration.isdigit() or iteration == "val"):
+                parser.error(f"{item!r}: @{iteration} is not an iteration or 'val' (EXPERIMENT_DIR@ITERATION)")
+            pick = (int(iteration) if iteration.isdigit() else iteration) if at else None
+            sources.append((label, Path(head if at else path), pick))
         if args.command == "run":
             run(sources, args.episodes, add=args.add)
         else:
