@@ -548,12 +548,6 @@ def summary_rows(raw: dict, labels: list[str], names: list[str]) -> list[str]:
     return lines
 
 
-def checkpoint_iteration(checkpoint: Path, every: int, last: int) -> int:
-    """Tune numbers a trial's checkpoints 0, 1, ...: checkpoint k holds iteration (k + 1) * every, and the one
-    written at the end of a trial whose length is not a multiple of ``every`` holds its ``last`` iteration."""
-    return min((int(checkpoint.name.rpartition("_")[2]) + 1) * every, last)
-
-
 def progress(sources: list[tuple[str, Path]], episodes: int) -> None:
     """Every kept checkpoint of each trial, exported and run greedily on ``episodes`` test episodes of its
     training network, beside preventive on the same episodes; written to ``progress.json``."""
@@ -566,7 +560,9 @@ def progress(sources: list[tuple[str, Path]], episodes: int) -> None:
     from envs.maintenance import MaintenanceConfig, MaintenanceCore
     from envs.maintenance.evaluation import run_episode
     from envs.maintenance.heuristics import preventive
+    from rllib_ext.checkpoints import checkpoints_by_iteration
     from rllib_ext.export import export
+    from rllib_ext.guards import iteration_rows
     from rllib_ext.maintenance.deploy import ExportedPolicy
 
     seeds = episode_seeds(EVAL_SEED, episodes)
@@ -575,7 +571,6 @@ def progress(sources: list[tuple[str, Path]], episodes: int) -> None:
         out["runs"] = json.loads(PROGRESS.read_text())["runs"]
     for label, exp_dir in sources:
         setup = yaml.safe_load((exp_dir / "coopmarl_experiment.yaml").read_text())
-        every = int(setup["training"]["checkpoint_every"])
         network = network_of(label)
         config = from_mapping(MaintenanceConfig, targets()[network], prefix="env.config")
         core = MaintenanceCore(config)
@@ -583,15 +578,15 @@ def progress(sources: list[tuple[str, Path]], episodes: int) -> None:
         run: dict = {
             "experiment": exp_dir.name,
             "network": network,
+            # a family-trained sweep is run on the label's network, which it was not trained on
+            **({"trained_on": "the family"} if (setup["env"].get("config") or {}).get("family") else {}),
             "preventive": {k: [float(m[k]) for m in prev] for k in METRICS},
             "trials": [],
         }
         for params in sorted(exp_dir.glob("*/params.json")):
-            rows = [json.loads(x) for x in (params.parent / "result.json").read_text().splitlines() if x.strip()]
-            by_iteration = {r["training_iteration"]: r for r in rows}
+            by_iteration = iteration_rows(params.parent)
             points = []
-            for checkpoint in sorted(params.parent.glob("checkpoint_*")):
-                iteration = checkpoint_iteration(checkpoint, every, rows[-1]["training_iteration"])
+            for iteration, checkpoint in checkpoints_by_iteration(params.parent).items():
                 row = by_iteration.get(iteration)
                 if row is None:
                     raise SystemExit(f"{checkpoint}: no result row for iteration {iteration}")
@@ -640,7 +635,9 @@ def progress_table(data: dict) -> str:
         prev_a = sum(run["preventive"]["availability"]) / n
         prev_f = sum(run["preventive"]["maintenance_frequency"]) / n
         lines += [
-            f"{run['experiment']} (trained on {run['network']}; preventive {prev_a:.4f} / {prev_f:.2f}):",
+            f"{run['experiment']} (trained on {run.get('trained_on', run['network'])}"
+            + (f", run on {run['network']}" if "trained_on" in run else "")
+            + f"; preventive {prev_a:.4f} / {prev_f:.2f}):",
             "",
             "| seed | iteration | episodes trained (100 steps) | training time (s) | greedy availability / visits "
             "| sampled availability (training) |",
