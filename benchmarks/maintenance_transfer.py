@@ -501,7 +501,7 @@ def table(raw: dict) -> str:
 
 
 #: (family row, its control): the same actor, critic and budget, trained on the 9-asset star alone.
-FAMILY_CONTROLS = (("family", "star-9+iac"),)
+FAMILY_CONTROLS = (("family", "star-9+iac"), ("family+iac-3000ep", "star-9+iac-3000ep"))
 
 
 def family_rows(raw: dict, labels: list[str], names: list[str]) -> list[str]:
