@@ -116,6 +116,10 @@ def run(sources: list[tuple[str, Path, int | str | None]], episodes: int, add: b
         if not found:
             raise SystemExit(f"{exp_dir}: no trials (params.json) found")
         setup = yaml.safe_load((exp_dir / "coopmarl_experiment.yaml").read_text())
+        if at == "val":  # one set of validation episodes for every trial of the sweep
+            family_episodes = family_validation_episodes(
+                from_mapping(MaintenanceConfig, setup["env"]["config"], prefix="env.config")
+            )
         for params in found:
             grid = json.loads(params.read_text())["grid"]
             seed = grid["training.seed"]
@@ -124,8 +128,7 @@ def run(sources: list[tuple[str, Path, int | str | None]], episodes: int, add: b
             # iteration (a resumed trial logs again the iterations after its checkpoint; the last row counts)
             chosen = None
             if at == "val":  # each trial's checkpoint chosen on validation episodes of its family
-                env_config = from_mapping(MaintenanceConfig, setup["env"]["config"], prefix="env.config")
-                checkpoint, iteration, chosen = family_checkpoint_on_validation(params.parent, env_config)
+                checkpoint, iteration, chosen = family_checkpoint_on_validation(params.parent, family_episodes)
             else:
                 try:
                     checkpoint, iteration = checkpoint_of_iteration(params.parent, at)
@@ -222,6 +225,14 @@ def network_of(label: str) -> str:
     return label.partition("+")[0]
 
 
+def most_available_within(scores: dict, visits: str, bar: float) -> tuple:
+    """The key of ``scores`` with the highest ``availability`` among those whose ``visits`` entry is at most
+    ``bar`` (the validation rule: more availability at no more visits than preventive), else among all;
+    and whether any was within the bar."""
+    feasible = [k for k, v in scores.items() if v[visits] <= bar]
+    return max(feasible or list(scores), key=lambda k: scores[k]["availability"]), bool(feasible)
+
+
 def choose_on_validation(trials: list[dict]) -> dict:
     """Mark each trial ``chosen``: per row label, the run (all its seeds) with the best mean
     validation availability on its training network among runs at no more visits than preventive,
@@ -266,13 +277,9 @@ def choose_on_validation(trials: list[dict]) -> dict:
         for run in result["runs"].values():
             for k in METRICS:
                 run[k] = sum(v[k] for v in run["seeds"].values()) / len(run["seeds"])
-        feasible = [
-            r
-            for r, v in result["runs"].items()
-            if v["maintenance_frequency"] <= result["preventive"]["maintenance_frequency"]
-        ]
-        pool = feasible or list(result["runs"])
-        result["chosen"] = max(pool, key=lambda r: result["runs"][r]["availability"])
+        result["chosen"], feasible = most_available_within(
+            result["runs"], "maintenance_frequency", result["preventive"]["maintenance_frequency"]
+        )
         result["chosen_among"] = "runs at no more visits than preventive" if feasible else "all runs (none feasible)"
         for t in mine:
             t["chosen"] = t["run"] == result["chosen"]
@@ -281,46 +288,63 @@ def choose_on_validation(trials: list[dict]) -> dict:
     return out
 
 
-def family_checkpoint_on_validation(trial_dir: Path, env_config) -> tuple[Path, int, dict]:
-    """A family-trained trial's kept checkpoint chosen on validation episodes of its own family.
+def family_validation_episodes(env_config) -> dict:
+    """The validation episodes of a family (the same for every checkpoint of every trial of a sweep) and
+    preventive's score on them.
 
     Episode ``k`` of ``VAL_EPISODES`` runs on a network drawn from ``env_config.family`` with
-    ``numpy.random.default_rng(VAL_SEED + k)`` and the episode seed ``episode_seeds(VAL_SEED, ...)[k]``,
-    the same for every checkpoint and for preventive. Visits are counted per asset (the networks' sizes
-    differ). The chosen checkpoint has the highest mean availability among those at no more visits per
-    asset than preventive, else the highest availability. Returns (checkpoint, iteration, the record).
+    ``numpy.random.default_rng(VAL_SEED + k)`` and the episode seed ``episode_seeds(VAL_SEED, ...)[k]``.
     """
-    import tempfile
-
     import numpy as np
 
     from envs.common.stats import episode_seeds
     from envs.maintenance import MaintenanceCore
-    from envs.maintenance.evaluation import run_episode
     from envs.maintenance.heuristics import preventive
+
+    family = env_config.family
+    if family is None:
+        raise SystemExit("@val chooses among the checkpoints of a family-trained sweep only")
+    networks = [family.draw(env_config, np.random.default_rng(VAL_SEED + k)) for k in range(VAL_EPISODES)]
+    episodes = {
+        "networks": networks,
+        "seeds": episode_seeds(VAL_SEED, VAL_EPISODES),
+        "cores": {net: MaintenanceCore(net) for net in networks},
+    }
+    episodes["preventive"] = _family_score(episodes, lambda net: preventive)
+    return episodes
+
+
+def _family_score(episodes: dict, policy_for) -> dict[str, float]:
+    """Mean availability and visits per asset per step (the networks' sizes differ) of ``policy_for(network)``."""
+    import numpy as np
+
+    from envs.maintenance.evaluation import run_episode
+
+    ms = [
+        (net, run_episode(episodes["cores"][net], policy_for(net), s).metrics())
+        for net, s in zip(episodes["networks"], episodes["seeds"])
+    ]
+    return {
+        "availability": float(np.mean([m["availability"] for _, m in ms])),
+        "visits_per_asset": float(np.mean([m["maintenance_frequency"] / net.num_assets for net, m in ms])),
+    }
+
+
+def family_checkpoint_on_validation(trial_dir: Path, episodes: dict) -> tuple[Path, int, dict]:
+    """A family-trained trial's kept checkpoint chosen on its family's validation episodes
+    (:func:`family_validation_episodes`): the highest mean availability among those at no more visits per
+    asset than preventive, else the highest availability. Returns (checkpoint, iteration, the record)."""
+    import tempfile
+
     from rllib_ext.checkpoints import checkpoints_by_iteration
     from rllib_ext.export import export
     from rllib_ext.maintenance.deploy import ExportedPolicy
 
-    family = env_config.family
-    if family is None:
-        raise SystemExit(f"{trial_dir}: @val chooses among the checkpoints of a family-trained trial only")
-    seeds = episode_seeds(VAL_SEED, VAL_EPISODES)
-    networks = [family.draw(env_config, np.random.default_rng(VAL_SEED + k)) for k in range(VAL_EPISODES)]
-    cores = {net: MaintenanceCore(net) for net in networks}
-
-    def score(policy_for) -> dict[str, float]:
-        ms = [(net, run_episode(cores[net], policy_for(net), s).metrics()) for net, s in zip(networks, seeds)]
-        return {
-            "availability": float(np.mean([m["availability"] for _, m in ms])),
-            "visits_per_asset": float(np.mean([m["maintenance_frequency"] / net.num_assets for net, m in ms])),
-        }
-
     record: dict = {
         "episodes": VAL_EPISODES,
         "seed": VAL_SEED,
-        "sizes": [net.num_assets for net in networks],
-        "preventive": score(lambda net: preventive),
+        "sizes": [net.num_assets for net in episodes["networks"]],
+        "preventive": episodes["preventive"],
         "checkpoints": {},
     }
     kept = checkpoints_by_iteration(trial_dir)
@@ -335,11 +359,10 @@ def family_checkpoint_on_validation(trial_dir: Path, env_config) -> tuple[Path, 
                     policies[net.num_assets] = ExportedPolicy(art, num_assets=net.num_assets)
                 return policies[net.num_assets]
 
-            record["checkpoints"][str(iteration)] = score(policy_for)
-    bar = record["preventive"]["visits_per_asset"]
-    feasible = [it for it, v in record["checkpoints"].items() if v["visits_per_asset"] <= bar]
-    pool = feasible or list(record["checkpoints"])
-    chosen = max(pool, key=lambda it: record["checkpoints"][it]["availability"])
+            record["checkpoints"][str(iteration)] = _family_score(episodes, policy_for)
+    chosen, feasible = most_available_within(
+        record["checkpoints"], "visits_per_asset", record["preventive"]["visits_per_asset"]
+    )
     record["chosen"] = int(chosen)
     record["chosen_among"] = "checkpoints at no more visits than preventive" if feasible else "all (none feasible)"
     print(f"{trial_dir.name}: chose iteration {chosen} on family validation episodes", file=sys.stderr)

@@ -142,7 +142,7 @@ class MaintenanceAgentView(ParallelEnv):
         local = spaces.Box(-np.inf, np.inf, (f,), np.float32)
         if self.local_only:
             space: spaces.Space = local
-        elif self.family is not None and self.family_state:
+        elif self.family_state:  # implies a family (checked above)
             space = spaces.Dict(
                 {
                     "obs": local,
@@ -231,14 +231,14 @@ class MaintenanceAgentView(ParallelEnv):
         return obs, rewards, terminations, truncations, infos
 
     def _observations(self):
+        if self.family_state:  # one copy of the rows, zero-padded; each agent's own row is a view of it
+            padded = np.zeros((len(self.possible_agents), self.core.obs_dim), dtype=np.float32)
+            padded[: self.core.num_assets] = self.core.obs
+            graph = self.padded_graph()
+            return {a: {"obs": padded[i], "state": padded, "graph": graph} for i, a in enumerate(self._live)}
         state = self.core.obs.copy()
         if self.local_only:
             return {a: state[i] for i, a in enumerate(self._live)}
-        if self.family is not None and self.family_state:
-            padded = np.zeros((len(self.possible_agents), state.shape[1]), dtype=np.float32)
-            padded[: len(state)] = state
-            graph = self.padded_graph()
-            return {a: {"obs": state[i], "state": padded, "graph": graph} for i, a in enumerate(self._live)}
         if self.family is not None:
             return {a: {"obs": state[i]} for i, a in enumerate(self._live)}
         return agent_observations(state, self._live)
