@@ -63,6 +63,7 @@ SWEEPS: dict[str, tuple[str, list[str], str | None]] = {
     "table36_3000_iac": ("table36_3000_iac.yaml", [], "ours"),
     "table36_3000_thesis": ("table36_3000_thesis.yaml", [], "thesis"),
     "table36_3000_thesis_comm": ("table36_3000_thesis_comm.yaml", [], "thesis"),
+    "table36_3000_thesis_iac": ("table36_3000_thesis_iac.yaml", [], "thesis"),
     "first_mb400": ("table36_3000.yaml", ["--set", "algorithm.minibatch_size=400"], None),
     "diag_whole_batch": ("table36_3000.yaml", ["--set", ONE], None),
     "diag_thesis_rates": (
@@ -100,9 +101,18 @@ TOPOLOGIES = ("complete", "star")
 
 
 # ----------------------------------------------------------------------------------------------- run
-def run(work: Path) -> int:
-    """Each sweep not yet finished (``<name>.done`` in WORK), resumed when its directory exists."""
-    return run_sweeps(work, {n: (CONFIGS / c, sets) for n, (c, sets, _) in SWEEPS.items()}, "maintenance_table36")
+def run(work: Path, only: list[str] | None = None) -> int:
+    """Each sweep not yet finished (``<name>.done`` in WORK), resumed when its directory exists;
+    ``only``: those sweeps alone."""
+    _check_sweeps(only)
+    chosen = {n: (CONFIGS / c, sets) for n, (c, sets, _) in SWEEPS.items() if not only or n in only}
+    return run_sweeps(work, chosen, "maintenance_table36")
+
+
+def _check_sweeps(only: list[str] | None) -> None:
+    unknown = sorted(set(only or ()) - set(SWEEPS))
+    if unknown:
+        raise SystemExit(f"--only: unknown sweep(s) {unknown}; choose from {list(SWEEPS)}")
 
 
 # ------------------------------------------------------------------------------------------- collect
@@ -171,9 +181,7 @@ def collect(work: Path, episodes: int, only: list[str] | None = None) -> int:
 
     keep = None
     if only:
-        unknown = sorted(set(only) - set(SWEEPS))
-        if unknown:
-            raise SystemExit(f"--only: unknown sweep(s) {unknown}; choose from {list(SWEEPS)}")
+        _check_sweeps(only)
         if not RAW.exists() or not CURVES.exists():
             raise SystemExit(f"--only needs the raw data of a previous collect ({RAW}, {CURVES})")
         keep = {"raw": json.loads(RAW.read_text()), "curves": json.loads(CURVES.read_text()), "only": set(only)}
@@ -555,6 +563,7 @@ def main() -> int:
     sub = parser.add_subparsers(dest="cmd", required=True)
     p = sub.add_parser("run")
     p.add_argument("--work", type=Path, required=True)
+    p.add_argument("--only", nargs="+", metavar="SWEEP", help="run these sweeps alone")
     p = sub.add_parser("collect")
     p.add_argument("--work", type=Path, required=True)
     p.add_argument("--episodes", type=int, default=EPISODES)
@@ -563,7 +572,7 @@ def main() -> int:
     p.add_argument("--check", action="store_true")
     args = parser.parse_args()
     if args.cmd == "run":
-        return run(args.work)
+        return run(args.work, args.only)
     if args.cmd == "collect":
         return collect(args.work, args.episodes, args.only)
     return report(args.check)

@@ -64,6 +64,12 @@ class WarehouseModelSection:
     the probability the dense layout gives it, while the worker rows of the batches are ~40-100x smaller."""
     action_scorer_hidden: int = 32
     """Width of the hidden layer of that per-target scorer."""
+    layout_free: bool = False
+    """The actors read no layout-sized input (ours, issue 19): a worker's logits are its per-target
+    scorer of ``action_features`` (plus the distance bias), the manager's its per-sector scorer of
+    ``sector_features``; the FC trunks over ``observations`` (whose width is set by the numbers of
+    workers, AGVs and order lines) feed the critics only. The exported policy then runs on any layout,
+    number of workers or sectors (``coopmarl infer ARTEFACT OTHER.yaml``). Requires ``action_features``."""
     distance_bias_init: float = 0.0
     """Initial ``w_d`` (per normalised distance; 0 = the thesis's network at initialisation)."""
     wait_bias_init: float = 0.0
@@ -75,6 +81,13 @@ class WarehouseModelSection:
             require_widths(name, value)
         hierarchy_config(self)  # the env half is validated where it is used (errors name the field)
         require_width("action_scorer_hidden", self.action_scorer_hidden)
+        require(isinstance(self.layout_free, bool), "layout_free", self.layout_free, "must be true or false")
+        require(
+            not self.layout_free or self.action_features,
+            "layout_free",
+            self.layout_free,
+            "requires action_features: true (the per-target and per-sector features are all its actors read)",
+        )
         for name in ("distance_bias_init", "wait_bias_init"):
             value = getattr(self, name)
             require(abs(value) < 1e3, name, value, "must be a finite number of magnitude < 1000")

@@ -26,7 +26,7 @@ import torch
 from envs.common.config import ConfigError, from_mapping, to_mapping
 from envs.common.stats import episode_seeds, summarise
 from envs.warehouse.core import WarehouseConfig
-from envs.warehouse.hierarchy import HierarchyConfig, WarehouseHierarchy
+from envs.warehouse.hierarchy import HierarchyConfig, WarehouseHierarchy, agent_type
 from rllib_ext.deploy import ARTEFACT_FILE, ExportedModule, read_metadata
 from rllib_ext.warehouse.weights import WeightsModule
 
@@ -52,14 +52,19 @@ class ExportedWarehousePolicy:
         missing = [a for a, m in self.agent_to_module.items() if m not in self.modules]
         if missing:
             raise ConfigError(f"{self.out_dir / ARTEFACT_FILE}: agent {missing[0]!r} maps to no exported module")
+        #: every module reads no layout-sized input: agents of another layout map to their type's module
+        self.layout_free = is_layout_free(self.meta)
 
     def logits(self, obs: dict[str, dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
         """Per acting agent, its ``[A]`` logits (agents of one module run as one batch)."""
         groups: dict[str, list[str]] = {}
         for agent in obs:
-            if agent not in self.agent_to_module:
+            mid = self.agent_to_module.get(agent)
+            if mid is None and self.layout_free and agent_type(agent) in self.modules:
+                mid = agent_type(agent)
+            if mid is None:
                 raise ConfigError(f"{self.out_dir / ARTEFACT_FILE}: agent {agent!r} is not in agent_to_module")
-            groups.setdefault(self.agent_to_module[agent], []).append(agent)
+            groups.setdefault(mid, []).append(agent)
         out: dict[str, np.ndarray] = {}
         for mid, agents in groups.items():
             module = self.modules[mid]
@@ -82,8 +87,42 @@ def run_episode(view: WarehouseHierarchy, policy, seed: int) -> WarehouseHierarc
             return view
 
 
+def is_layout_free(meta: dict[str, Any]) -> bool:
+    """Whether every module of the artefact is ``layout_free`` (runs on any layout)."""
+    modules = meta.get("modules") or {}
+    return bool(modules) and all(bool(spec.get("layout_free")) for spec in modules.values())
+
+
+def check_layout_free_matches(meta: dict[str, Any], view: WarehouseHierarchy) -> None:
+    """A layout-free artefact on ``view``'s layout: ConfigError naming the entry when a module's input is
+    missing there or has another per-target feature width (the only widths such an actor fixes)."""
+    for agent in view.possible_agents:
+        mid = agent_type(agent)
+        if mid not in meta["modules"]:
+            raise ConfigError(
+                f"hierarchy: {agent!r} needs a {mid!r} module, which the artefact lacks "
+                f"(exported modules: {sorted(meta['modules'])})"
+            )
+        spec = meta["modules"][mid]
+        want = spec["observation_space"]["spaces"]
+        space = view.observation_spaces[agent]
+        for k in spec["inputs"]:
+            if k not in space.spaces:
+                raise ConfigError(f"modules[{mid!r}].inputs: {k!r} is not in this env's {agent} observations")
+            got, exp = list(space[k].shape), want[k]["shape"]
+            if len(got) != len(exp) or got[1:] != exp[1:]:
+                raise ConfigError(
+                    f"modules[{mid!r}]: {k!r} has shape {got} here, {exp} in the artefact "
+                    f"(a layout-free actor fixes every axis but the first: targets or sectors)"
+                )
+
+
 def check_env_matches(meta: dict[str, Any], view: WarehouseHierarchy, env_config: WarehouseConfig) -> None:
-    """ConfigError naming the field when ``env_config`` changes an input or action shape of the artefact."""
+    """ConfigError naming the field when ``env_config`` changes an input or action shape of the artefact
+    (for a layout-free artefact, :func:`check_layout_free_matches`)."""
+    if is_layout_free(meta):
+        check_layout_free_matches(meta, view)
+        return
     exported = from_mapping(WarehouseConfig, meta["env"]["config"], prefix="env.config")
     for agent, mid in meta["agent_to_module"].items():
         spec = meta["modules"][mid]

@@ -13,6 +13,12 @@ listed in ``policy.json`` (``modules.<id>.inputs``):
 * ``manager``: ``observations [B, G]``, ``worker [B, W]`` (one-hot: which
   worker's head), ``action_mask [B, S]`` (int8), and ``sector_features [B, S, 18]``.
 
+A ``layout_free`` actor (``modules.<id>.layout_free: true``) reads none of ``observations``,
+``targets`` and ``worker``: its inputs are ``action_mask``, ``distance`` and ``action_features``
+(workers) or ``action_mask`` and ``sector_features`` (manager), over any number ``A`` of targets or
+``S`` of sectors, so the same program runs on any layout (``coopmarl infer`` checks only the
+feature widths then).
+
 The output is ``logits [B, A]`` (``[B, L]``: one per slot) with masked actions at ``finfo(float32).min``;
 the greedy action is their argmax. ``elapsed`` (SMDP discounting) is read
 only by the learner and is not an input. :mod:`rllib_ext.warehouse.deploy`
@@ -45,6 +51,9 @@ from rllib_ext.warehouse.weights import architecture
 
 #: Observation entries an actor may read, in the order of the flat program's inputs.
 ACTOR_INPUTS = ("observations", "targets", "worker", "action_mask", "distance", "action_features", "sector_features")
+#: The entries whose width the layout sets (numbers of workers, AGVs, order lines, locations): a
+#: ``layout_free`` actor reads none of them.
+LAYOUT_INPUTS = ("observations", "targets", "worker")
 
 
 class FlatActor(nn.Module):
@@ -93,14 +102,19 @@ def export(checkpoint: str | Path, experiment, out: Path, onnx: bool | None = No
         actor = actor_only(load_module(checkpoint, mid))
         agent = next(a for a in agents if agent_to_module[a] == mid)
         space = view.observation_spaces[agent]
-        names = [k for k in ACTOR_INPUTS if k in space.spaces]
+        layout_free = bool(getattr(actor, "layout_free", False))
+        names = [k for k in ACTOR_INPUTS if k in space.spaces and not (layout_free and k in LAYOUT_INPUTS)]
         flat = FlatActor(actor, names).eval()
         example = example_inputs(view, mid, names)
         ts_name = f"{mid}.pt"
         save_torchscript(flat, example, out / ts_name)
         onnx_name = None
         if onnx is not False:
-            onnx_name = maybe_onnx(flat, example, names, ["logits"], out / f"{mid}.onnx", required=bool(onnx))
+            # a layout-free actor's entries are over any number of targets (sectors): axis 1 varies too
+            axes = {n: {0: "batch", 1: "targets"} for n in names + ["logits"]} if layout_free else None
+            onnx_name = maybe_onnx(
+                flat, example, names, ["logits"], out / f"{mid}.onnx", required=bool(onnx), dynamic_axes=axes
+            )
         # the same actor as plain tensors + its architecture: `coopmarl infer --weights-only` runs no artefact code
         weights = save_weights(actor, out / mid)
         weights["architecture"] = architecture(actor, mid)
@@ -113,6 +127,7 @@ def export(checkpoint: str | Path, experiment, out: Path, onnx: bool | None = No
             "observation_space": space_json(space),
             "action_space": space_json(view.action_spaces[agent]),
             "recurrent": None,
+            "layout_free": layout_free,
             "parameters": int(sum(p.numel() for p in actor.parameters())),
             "parameter_names": [name for name, _ in actor.named_parameters()],
         }

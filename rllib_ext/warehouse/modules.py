@@ -30,6 +30,11 @@ With ``target_layout: legal`` a worker's entries are over ``L`` slots and
 ``targets [B, L]`` names each slot's location id: ``pi(o)_a`` is then
 ``W_pi[targets] . h + b_pi[targets]`` (the same ``Linear(hidden, A)`` gathered
 per slot), so logits ``[B, L]`` hold the dense logits of the slots' targets.
+
+``layout_free`` (ours, issue 19): the actors keep only their per-target and per-sector scorers,
+``logits_a = scorer(action_features_a) [+ distance bias]`` and ``logits_s =
+sector_scorer(sector_features_s)``; the FC trunks over ``observations`` are built for the critics
+alone. Nothing an actor reads has a width set by the layout, so one actor runs on any warehouse.
 """
 
 from __future__ import annotations
@@ -58,18 +63,24 @@ class WorkerActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
         cfg = WarehouseModelSection.from_model_config(self.model_config)
         obs_dim = int(self.observation_space["observations"].shape[0])
         hidden = list(cfg.worker_hidden)
-        self.actor_encoder = mlp([obs_dim] + hidden)
+        #: ``layout_free``: the logits are the per-target scorer's (and the distance bias): no input of the
+        #: actor has a layout-sized width, so it runs on any warehouse
+        self.layout_free = cfg.layout_free
         #: ``target_layout: legal``: the observation's ``targets`` name each slot's location id
-        self.slotted = "targets" in self.observation_space.spaces
-        num_targets = (
-            int(self.observation_space["targets"].high.max()) + 1 if self.slotted else int(self.action_space.n)
-        )
-        self.pi = nn.Linear(hidden[-1], num_targets)
+        self.slotted = "targets" in self.observation_space.spaces and not self.layout_free
+        if not self.layout_free:
+            self.actor_encoder = mlp([obs_dim] + hidden)
+            num_targets = (
+                int(self.observation_space["targets"].high.max()) + 1 if self.slotted else int(self.action_space.n)
+            )
+            self.pi = nn.Linear(hidden[-1], num_targets)
         self.use_distance_bias = cfg.distance_bias
         if self.use_distance_bias:
             self.distance_weight = nn.Parameter(torch.tensor(float(cfg.distance_bias_init)))
             self.wait_weight = nn.Parameter(torch.tensor(float(cfg.wait_bias_init)))
         self.use_action_features = "action_features" in self.observation_space.spaces
+        if self.layout_free and not self.use_action_features:
+            raise ValueError("model.layout_free: the worker's observations have no action_features")
         if self.use_action_features:
             k = int(self.observation_space["action_features"].shape[-1])
             width = cfg.action_scorer_hidden
@@ -89,12 +100,15 @@ class WorkerActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
         dense pass (to float rounding; tested). The training and exploration
         passes use it; ``_forward`` (inference, the exported artefact) stays dense.
         """
-        h = self.actor_encoder(obs["observations"])
-        if self.slotted:  # the policy head's rows of each slot's target: [B, L]
-            idx = obs["targets"].long()
-            x = torch.einsum("blh,bh->bl", self.pi.weight[idx], h) + self.pi.bias[idx]
+        if self.layout_free:
+            x = torch.zeros_like(obs["action_mask"], dtype=torch.float32)
         else:
-            x = self.pi(h)
+            h = self.actor_encoder(obs["observations"])
+            if self.slotted:  # the policy head's rows of each slot's target: [B, L]
+                idx = obs["targets"].long()
+                x = torch.einsum("blh,bh->bl", self.pi.weight[idx], h) + self.pi.bias[idx]
+            else:
+                x = self.pi(h)
         if self.use_distance_bias:
             d = obs["distance"]
             x = x + self.distance_weight * d + self.wait_weight * (d == 0).to(x.dtype)
@@ -139,21 +153,31 @@ class ManagerActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
         hidden = list(cfg.manager_hidden)
         self.num_workers = int(self.model_config["num_workers"])
         self.num_sectors = int(self.action_space.n)
-        self.trunk = mlp([obs_dim] + hidden)
-        self.pi = nn.Linear(hidden[-1], self.num_workers * self.num_sectors)
+        #: ``layout_free``: the logits are the per-sector scorer's alone; the trunk is the critic's
+        self.layout_free = cfg.layout_free
         self.use_sector_features = "sector_features" in self.observation_space.spaces
+        if self.layout_free and not self.use_sector_features:
+            raise ValueError("model.layout_free: the manager's observations have no sector_features")
+        if not self.layout_free:
+            self.trunk = mlp([obs_dim] + hidden)
+            self.pi = nn.Linear(hidden[-1], self.num_workers * self.num_sectors)
         if self.use_sector_features:
             k = int(self.observation_space["sector_features"].shape[-1])
             width = cfg.action_scorer_hidden
             self.sector_scorer = nn.Sequential(nn.Linear(k, width), nn.ReLU(), nn.Linear(width, 1))
         if not self.inference_only:
-            self.critic = nn.Linear(hidden[-1], self.num_workers)
+            if self.layout_free:  # the value heads on a trunk of their own (trained at the critic's rate)
+                self.critic = nn.Sequential(mlp([obs_dim] + hidden), nn.Linear(hidden[-1], self.num_workers))
+            else:
+                self.critic = nn.Linear(hidden[-1], self.num_workers)
 
     def _head(self, obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         h = self.trunk(obs["observations"])
         return h, obs["worker"].argmax(-1)
 
     def logits(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        if self.layout_free:
+            return mask_logits(self.sector_scorer(obs["sector_features"]).squeeze(-1), obs["action_mask"])
         h, worker = self._head(obs)
         all_heads = self.pi(h).reshape(*h.shape[:-1], self.num_workers, self.num_sectors)
         idx = worker[..., None, None].expand(*worker.shape, 1, self.num_sectors)
@@ -166,8 +190,13 @@ class ManagerActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
         return {Columns.ACTION_DIST_INPUTS: self.logits(batch[Columns.OBS])}
 
     def compute_values(self, batch: dict[str, Any], embeddings: Any = None) -> torch.Tensor:
-        h, worker = self._head(batch[Columns.OBS])
-        return torch.gather(self.critic(h), -1, worker[..., None]).squeeze(-1)
+        obs = batch[Columns.OBS]
+        if self.layout_free:
+            values = self.critic(obs["observations"])
+        else:
+            h, _ = self._head(obs)
+            values = self.critic(h)
+        return torch.gather(values, -1, obs["worker"].argmax(-1)[..., None]).squeeze(-1)
 
     def get_non_inference_attributes(self) -> list[str]:
         return ["critic"]

@@ -22,6 +22,13 @@ on the numpy view's observations):
                   [+ sector_scorer(sector_features)],                              # sector_features
                   action_mask)
 
+``warehouse-worker-layout-free`` / ``warehouse-manager-layout-free`` (``model.layout_free``;
+:class:`WeightsFreeWorker`, :class:`WeightsFreeManager`): the same without the ``pi(...)`` term, so over
+any number of targets or sectors::
+
+    logits = mask([distance bias] + action_scorer(action_features), action_mask)      # worker
+    logits = mask(sector_scorer(sector_features), action_mask)                         # manager
+
 (``actor_encoder`` / ``trunk``: :func:`rllib_ext.layers.mlp` of ``hidden``; a scorer is ``Linear(K,
 action_scorer_hidden) -> ReLU -> Linear(., 1)`` applied per target; ``mask``: :func:`rllib_ext.layers.mask_logits`.)
 
@@ -29,6 +36,8 @@ The architecture, one JSON object per module (every key required, an unknown key
 
     worker:  {kind, obs_dim, hidden, num_actions, distance_bias, action_features, action_scorer_hidden}
     manager: {kind, obs_dim, hidden, num_workers, num_sectors, sector_features, action_scorer_hidden}
+    layout-free worker:  {kind, distance_bias, action_features, action_scorer_hidden}
+    layout-free manager: {kind, sector_features, action_scorer_hidden}
 
 ``action_features`` / ``sector_features``: the per-target feature count ``K`` the scorer reads, or ``null``
 (no scorer; then ``action_scorer_hidden`` is ``null`` too). A worker trained with ``target_layout: legal``
@@ -48,7 +57,7 @@ parameters, so an architecture edited to absurd sizes allocates nothing.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -64,6 +73,9 @@ from rllib_ext.sizes import MAX_LAYERS, MAX_WIDTH
 WORKER_KIND = "warehouse-worker"
 #: ``weights.architecture.kind`` of the HSNAC manager's actor.
 MANAGER_KIND = "warehouse-manager"
+#: The kinds of a ``layout_free`` worker and manager: only the per-target / per-sector scorer.
+FREE_WORKER_KIND = "warehouse-worker-layout-free"
+FREE_MANAGER_KIND = "warehouse-manager-layout-free"
 #: Largest input width, action, worker or sector count an architecture may name: far above any layout
 #: :class:`envs.warehouse.core.WarehouseConfig` accepts (its shortest-path tables are capped at 2 GiB),
 #: and only ever a shape on the ``meta`` device until the file's tensors have been checked against it.
@@ -88,16 +100,25 @@ FIELDS = {
         "sector_features",
         "action_scorer_hidden",
     ),
+    FREE_WORKER_KIND: ("kind", "distance_bias", "action_features", "action_scorer_hidden"),
+    FREE_MANAGER_KIND: ("kind", "sector_features", "action_scorer_hidden"),
 }
 
 
 #: Keys a kind's architecture may leave out (written only where they are not the default).
-OPTIONAL = {WORKER_KIND: ("num_slots",), MANAGER_KIND: ()}
+OPTIONAL = {WORKER_KIND: ("num_slots",), MANAGER_KIND: (), FREE_WORKER_KIND: (), FREE_MANAGER_KIND: ()}
 
 
-def kind_of(module_id: str) -> str:
+def kind_of(module_id: str, layout_free: bool = False) -> str:
     """The architecture kind module ``module_id`` of a warehouse artefact must have."""
-    return MANAGER_KIND if module_id == "manager" else WORKER_KIND
+    if module_id == "manager":
+        return FREE_MANAGER_KIND if layout_free else MANAGER_KIND
+    return FREE_WORKER_KIND if layout_free else WORKER_KIND
+
+
+def kinds_of(module_id: str) -> tuple[str, str]:
+    """The kinds module ``module_id`` may have: its full actor's, and its ``layout_free`` one's."""
+    return kind_of(module_id), kind_of(module_id, layout_free=True)
 
 
 def _widths(sequential: nn.Sequential) -> list[int]:
@@ -115,9 +136,22 @@ def architecture(actor: nn.Module, module_id: str) -> dict[str, Any]:
 
     RuntimeError when the network rebuilt from it would not hold exactly the actor's tensors (checked at
     export, not first at infer)."""
-    if kind_of(module_id) == MANAGER_KIND:
+    arch: dict[str, Any]
+    if getattr(actor, "layout_free", False):
+        if kind_of(module_id) == MANAGER_KIND:
+            features, width = _scorer_fields(actor.sector_scorer)
+            arch = {"kind": FREE_MANAGER_KIND, "sector_features": features, "action_scorer_hidden": width}
+        else:
+            features, width = _scorer_fields(actor.action_scorer)
+            arch = {
+                "kind": FREE_WORKER_KIND,
+                "distance_bias": bool(actor.use_distance_bias),
+                "action_features": features,
+                "action_scorer_hidden": width,
+            }
+    elif kind_of(module_id) == MANAGER_KIND:
         features, width = _scorer_fields(actor.sector_scorer if actor.use_sector_features else None)
-        arch: dict[str, Any] = {
+        arch = {
             "kind": MANAGER_KIND,
             "obs_dim": int(actor.trunk[0].in_features),
             "hidden": _widths(actor.trunk),
@@ -283,17 +317,88 @@ class WeightsManager(nn.Module):
         return mask_logits(mine, obs["action_mask"])
 
 
-def build_network(arch: Any, module_id: str, where: str) -> WeightsWorker | WeightsManager:
+class WeightsFreeWorker(nn.Module):
+    """A ``layout_free`` AGV or picker actor from a ``warehouse-worker-layout-free`` architecture::
+
+        logits = mask([distance_weight * distance + wait_weight * (distance == 0)] + action_scorer(action_features),
+                      action_mask)
+
+    over any number ``A`` of targets (the entries' axis 1)."""
+
+    def __init__(self, arch: Mapping[str, Any], where: str = "weights.architecture"):
+        super().__init__()
+        _check_keys(arch, FREE_WORKER_KIND, where)
+        self.num_actions = None  # any
+        self.slotted = False
+        self.use_distance_bias = arch["distance_bias"]
+        if not isinstance(self.use_distance_bias, bool):
+            raise ConfigError(f"{where}.distance_bias: expected true or false, got {self.use_distance_bias!r}")
+        if self.use_distance_bias:
+            self.distance_weight = nn.Parameter(torch.zeros(()))
+            self.wait_weight = nn.Parameter(torch.zeros(()))
+        scorer = _scorer(arch, "action_features", where)
+        if scorer is None:
+            raise ConfigError(f"{where}.action_features: a layout-free worker needs its scorer (got null)")
+        self.action_scorer = scorer
+        targets = ("targets", None)  # any length
+        self.layout: dict[str, list[tuple[str, int | None]]] = {"action_mask": [targets]}
+        if self.use_distance_bias:
+            self.layout["distance"] = [targets]
+        self.layout["action_features"] = [targets, ("action_features", arch["action_features"])]
+
+    def forward(self, obs: Mapping[str, torch.Tensor]) -> torch.Tensor:
+        x = self.action_scorer(obs["action_features"]).squeeze(-1)
+        if self.use_distance_bias:
+            d = obs["distance"]
+            x = x + self.distance_weight * d + self.wait_weight * (d == 0).to(x.dtype)
+        return mask_logits(x, obs["action_mask"])
+
+
+class WeightsFreeManager(nn.Module):
+    """A ``layout_free`` manager from a ``warehouse-manager-layout-free`` architecture::
+
+        logits = mask(sector_scorer(sector_features), action_mask)
+
+    over any number ``S`` of sectors (and any number of workers: nothing reads which head it is)."""
+
+    def __init__(self, arch: Mapping[str, Any], where: str = "weights.architecture"):
+        super().__init__()
+        _check_keys(arch, FREE_MANAGER_KIND, where)
+        self.num_actions = None
+        scorer = _scorer(arch, "sector_features", where)
+        if scorer is None:
+            raise ConfigError(f"{where}.sector_features: a layout-free manager needs its scorer (got null)")
+        self.sector_scorer = scorer
+        sectors = ("sectors", None)
+        self.layout: dict[str, list[tuple[str, int | None]]] = {
+            "action_mask": [sectors],
+            "sector_features": [sectors, ("sector_features", arch["sector_features"])],
+        }
+
+    def forward(self, obs: Mapping[str, torch.Tensor]) -> torch.Tensor:
+        return mask_logits(self.sector_scorer(obs["sector_features"]).squeeze(-1), obs["action_mask"])
+
+
+Network = WeightsWorker | WeightsManager | WeightsFreeWorker | WeightsFreeManager
+BUILDERS: dict[str, Callable[[Mapping[str, Any], str], Network]] = {
+    WORKER_KIND: WeightsWorker,
+    MANAGER_KIND: WeightsManager,
+    FREE_WORKER_KIND: WeightsFreeWorker,
+    FREE_MANAGER_KIND: WeightsFreeManager,
+}
+
+
+def build_network(arch: Any, module_id: str, where: str) -> Network:
     """The network of ``arch`` for module ``module_id`` (built on the current default device).
 
-    ConfigError naming ``where.kind`` unless the kind is the one that module needs."""
-    kind = kind_of(module_id)
+    ConfigError naming ``where.kind`` unless the kind is one that module may have."""
+    kinds = kinds_of(module_id)
     got = arch.get("kind") if isinstance(arch, Mapping) else None
-    if got != kind:
+    if got not in kinds:
         known = sorted(FIELDS)
-        detail = f"the {module_id!r} module needs {kind!r}" if got in known else f"known kinds: {known}"
+        detail = f"the {module_id!r} module needs one of {list(kinds)}" if got in known else f"known kinds: {known}"
         raise ConfigError(f"{where}.kind: {got!r} is not a warehouse architecture for this module ({detail})")
-    return WeightsManager(arch, where) if kind == MANAGER_KIND else WeightsWorker(arch, where)
+    return BUILDERS[got](arch, where)
 
 
 def _space_shapes(spec: Mapping[str, Any], where: str) -> tuple[dict[str, tuple[int, ...]], int]:
@@ -313,7 +418,7 @@ def _space_shapes(spec: Mapping[str, Any], where: str) -> tuple[dict[str, tuple[
     return shapes, n
 
 
-def check_layout(network: WeightsWorker | WeightsManager, spec: Mapping[str, Any], where: str) -> None:
+def check_layout(network: Network, spec: Mapping[str, Any], where: str) -> None:
     """ConfigError naming the architecture field that does not fit the module's observation or action space
     (``where``: the module in ``policy.json``), or an observation entry the trained actor read but the
     architecture leaves out."""
@@ -330,7 +435,7 @@ def check_layout(network: WeightsWorker | WeightsManager, spec: Mapping[str, Any
                 f"{where}.weights.architecture: {name!r} has shape {list(shapes[name])} in the module's observations"
             )
         for (field, value), have in zip(axes, shapes[name]):
-            if value != have:
+            if value is not None and value != have:  # None: a layout-free axis, any length
                 raise ConfigError(
                     f"{where}.weights.architecture.{field}: {value}, but the module's observation {name!r} "
                     f"has shape {list(shapes[name])}"
@@ -342,7 +447,7 @@ def check_layout(network: WeightsWorker | WeightsManager, spec: Mapping[str, Any
                 f"{where}.weights.architecture.num_actions: {network.num_targets}, but the module's 'targets' "
                 f"name location ids up to {high}"
             )
-    if network.num_actions != n:
+    if network.num_actions is not None and network.num_actions != n:
         field = "num_sectors" if isinstance(network, WeightsManager) else "num_actions"
         raise ConfigError(
             f"{where}.weights.architecture.{field}: {network.num_actions}, but the module has {n} actions"

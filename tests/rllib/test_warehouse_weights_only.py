@@ -377,7 +377,7 @@ BAD = {
     "worker-kind-on-the-manager": (
         _arch("manager", "kind", WORKER_KIND),
         True,
-        [f"{W('manager')}.architecture.kind", f"needs '{MANAGER_KIND}'"],
+        [f"{W('manager')}.architecture.kind", f"needs one of ['{MANAGER_KIND}'"],
     ),
     "unknown-key": (_arch("picker", "dropout", 0.1), True, [f"{W('picker')}.architecture.dropout: unknown key"]),
     "missing-key": (
