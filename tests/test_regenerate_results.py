@@ -196,3 +196,38 @@ def test_committed_warehouse_actors_reproduce_their_greedy_episodes():
         if "greedy_picker_sector_counts" in run:  # the heatmaps' raw data is this episode's too
             counts = sector_vectors(view.core, view.core.completion_counts())
             assert counts.tolist() == run["greedy_picker_sector_counts"][0], run["run"]
+
+
+def test_regenerate_warehouse_transfer_table_from_raw_data():
+    check_page("benchmarks/warehouse_transfer.py", "report", "docs/results/warehouse/transfer")
+
+
+def test_committed_layout_free_warehouse_actors_replay_the_thesis_preset():
+    """The transfer rows are what the committed actors do: each run's layout-free actors (trained on the small
+    preset), rebuilt from their plain tensors without Ray, replay their first greedy episode of the thesis
+    preset, and of the small preset, with the metrics in their raw file."""
+    import json
+
+    import yaml
+
+    from envs.common.config import from_mapping
+    from envs.common.stats import episode_seeds
+    from envs.warehouse.core import WarehouseConfig
+    from envs.warehouse.hierarchy import HierarchyConfig, WarehouseHierarchy
+    from rllib_ext.warehouse.deploy import ExportedWarehousePolicy, run_episode
+
+    data = REPO / "docs" / "results" / "warehouse" / "transfer"
+    runs = [json.loads(p.read_text()) for p in sorted(data.glob("*_it*.json"))]
+    assert len({r["training_seed"] for r in runs}) >= 3, "three training seeds committed"
+    for run in runs:
+        art = data / run["artefact"]
+        meta = json.loads((art / "policy.json").read_text())
+        trained_on = from_mapping(WarehouseConfig, meta["env"]["config"])
+        policy = ExportedWarehousePolicy(art, weights_only=True)
+        for layout, config in (("thesis", "thesis.yaml"), ("small", "small.yaml")):
+            raw = yaml.safe_load((REPO / "tune_configs" / "warehouse" / config).read_text())
+            env_config = from_mapping(WarehouseConfig, raw["env"]["config"])
+            assert (env_config == trained_on) is (layout == "small")  # trained on small, run on the thesis preset
+            view = WarehouseHierarchy(env_config, from_mapping(HierarchyConfig, meta["hierarchy"]))
+            run_episode(view, policy, episode_seeds(run["evaluation_seed"], 1)[0])
+            assert view.core.metrics() == run["layouts"][layout]["greedy"][0], (run["run"], layout)

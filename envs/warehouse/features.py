@@ -53,7 +53,7 @@ def _picker_columns(d_me, here, waiting, heading, meet, others_there, requested)
 class WarehouseFeatures:
     """Static per-layout data and the vectorised feature builders (coordinates, not ids)."""
 
-    def __init__(self, core: WarehouseCore):
+    def __init__(self, core: WarehouseCore, distance_scale_m: float = 0.0):
         lay = core.layout
         self.core = core
         xy = lay.xy[: core.n_locations]
@@ -61,7 +61,12 @@ class WarehouseFeatures:
         self.xy = ((xy - lo) / max(float(np.ptp(xy, axis=0).max()), 1e-9)).astype(np.float32)
         self.sector = lay.sector[: core.n_locations].astype(np.int64)
         self.S = int(lay.spec.num_sectors)
-        self.dist_scale = float(max(int(core.dist[:, : core.n_locations].max()), 1))
+        #: what distances (cm) are divided by: the layout's largest shortest path, or a fixed length
+        self.dist_scale = (
+            100.0 * float(distance_scale_m)
+            if distance_scale_m > 0
+            else float(max(int(core.dist[:, : core.n_locations].max()), 1))
+        )
         V, P, W, M = core.V, core.P, core.W, core.M
         self.global_dim = 1 + 4 * W + 2 * W + 3 * V * M + V + W
         self.agv_dim = 1 + V + 2 + 3 * M + 1 + 4 * W + W + self.S
@@ -173,7 +178,7 @@ class WarehouseFeatures:
     def action_features(self, c: dict[str, np.ndarray], i: int) -> np.ndarray:
         """``[A, ACTION_FEATURES]`` per-target features of worker ``i`` (``action_features``; ours).
 
-        Distances are shortest paths normalised by the layout's largest one.
+        Distances are shortest paths divided by the layout's largest one, or by ``distance_scale_m`` metres.
         AGV (targets: every location): ``distance``, ``wait at an open line``
         (own location holding one of its order's open lines), ``wait elsewhere``,
         ``open line``, ``station and order complete``, ``nearest picker``

@@ -140,6 +140,11 @@ class HierarchyConfig:
     + 1 for AGVs, 2 x AGVs + 1 for pickers, capped at ``A``): ``targets`` holds the location ids in
     increasing order, padded slots have ``action_mask`` 0, and the action is a slot index. The
     same decision process; at the thesis preset 33 slots for a picker and 13 for an AGV (1,276 and 1,284 targets)."""
+    distance_scale_m: float = 0.0
+    """What the distances in the observations (``distance``, the per-target features, the AGVs' remaining
+    walks) are divided by. ``0``: the layout's largest shortest path, so they lie in [0, 1] on every layout.
+    A length in metres: that length, the same on every layout, so a feature keeps its meaning (metres to
+    walk) when a layout-free policy is run on another warehouse."""
 
     def __post_init__(self) -> None:
         require(self.hierarchy in ("hsnac", "snac"), "hierarchy", self.hierarchy, "is not 'hsnac' or 'snac'")
@@ -148,6 +153,15 @@ class HierarchyConfig:
         )
         require(
             self.manager_reward in ("sum", "worker"), "manager_reward", self.manager_reward, "is not 'sum' or 'worker'"
+        )
+        require(
+            isinstance(self.distance_scale_m, (int, float))
+            and not isinstance(self.distance_scale_m, bool)
+            and math.isfinite(self.distance_scale_m)
+            and 0 <= self.distance_scale_m <= 1e5,
+            "distance_scale_m",
+            self.distance_scale_m,
+            "must be 0 (the layout's largest shortest path) or a length in metres up to 100000",
         )
         for name in ("mask_manager", "smdp_discount", "action_features"):
             require(isinstance(getattr(self, name), bool), name, getattr(self, name), "must be true or false")
@@ -173,7 +187,7 @@ class WarehouseHierarchy:
         self.config = config or HierarchyConfig()
         self.hierarchical = self.config.hierarchical
         self.core = core = WarehouseCore(self.warehouse)
-        self.features = f = WarehouseFeatures(core)
+        self.features = f = WarehouseFeatures(core, distance_scale_m=self.config.distance_scale_m)
         self.workers = list(core.worker_names)
         self.managers = [MANAGER_PREFIX + w for w in self.workers] if self.hierarchical else []
         self.possible_agents = self.managers + self.workers

@@ -64,6 +64,10 @@ class WarehouseModelSection:
     the probability the dense layout gives it, while the worker rows of the batches are ~40-100x smaller."""
     action_scorer_hidden: int = 32
     """Width of the hidden layer of that per-target scorer."""
+    distance_scale_m: float = 0.0
+    """What the observations' distances are divided by (:class:`envs.warehouse.hierarchy.HierarchyConfig`):
+    ``0``, the layout's largest shortest path; or a fixed length in metres, the same on every layout (for a
+    ``layout_free`` policy meant to run on other warehouses)."""
     layout_free: bool = False
     """The actors read no layout-sized input (ours, issue 19): a worker's logits are its per-target
     scorer of ``action_features`` (plus the distance bias), the manager's its per-sector scorer of

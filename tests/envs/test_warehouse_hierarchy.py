@@ -123,6 +123,9 @@ def test_view_episode_is_a_function_of_the_seed():
         ("reward_offset", 1e4, "reward_offset"),
         ("mask_manager", 1, "mask_manager"),
         ("target_layout", "sparse", "target_layout"),
+        ("distance_scale_m", -1.0, "distance_scale_m"),
+        ("distance_scale_m", float("inf"), "distance_scale_m"),
+        ("distance_scale_m", True, "distance_scale_m"),
     ],
 )
 def test_hierarchy_config_rejects_bad_values_naming_the_field(field, value, match):
@@ -215,6 +218,54 @@ def test_legal_layout_is_the_dense_process_over_slots(preset, variant):
     assert episodes >= 1 and slots > 200
     if variant.get("mask_manager") is False:
         assert fallbacks > 0  # the fallback branch (the whole legal mask) was taken
+
+
+@pytest.mark.parametrize("layout", ["dense", "legal"])
+def test_a_fixed_distance_scale_rescales_every_distance_and_nothing_else(layout):
+    """``distance_scale_m``: the distances of the observations are in units of that many metres (on any layout)
+    rather than of the layout's largest shortest path; counts, flags, masks and the episode are unchanged."""
+    config = wh.WarehouseConfig(**TINY)
+    variant = dict(hierarchy="hsnac", action_features=True, target_layout=layout)
+    default = WarehouseHierarchy(config, HierarchyConfig(**variant))
+    metres = WarehouseHierarchy(config, HierarchyConfig(**variant, distance_scale_m=4.0))
+    largest = default.features.dist_scale  # cm
+    assert metres.features.dist_scale == 400.0 and largest > 400.0
+    ratio = np.float32(largest / 400.0)
+    # the distance columns of the per-target features (envs.warehouse.features): AGV 0 (distance), 5 (nearest
+    # picker), 7 (open line x nearest picker); picker 0 (distance); the picker's meeting time (5) is clamped at 1
+    columns = {"agv": [0, 5, 7], "picker": [0]}
+    clamped = {"agv": [], "picker": [5]}
+    rng = np.random.default_rng(3)
+    obs_a, _ = default.reset(seed=4)
+    obs_b, _ = metres.reset(seed=4)
+    compared = 0
+    for _ in range(300):
+        assert obs_a.keys() == obs_b.keys()
+        for agent, a in obs_a.items():
+            b = obs_b[agent]
+            assert np.array_equal(a["action_mask"], b["action_mask"]) and np.array_equal(
+                a["observations"], b["observations"]
+            )
+            if agent.startswith(MANAGER_PREFIX):
+                continue
+            np.testing.assert_allclose(b["distance"], a["distance"] * ratio, rtol=1e-5)
+            kind = "agv" if agent.startswith("agv_") else "picker"
+            cols = columns[kind]
+            np.testing.assert_allclose(
+                b["action_features"][..., cols], a["action_features"][..., cols] * ratio, rtol=1e-5
+            )
+            rest = [c for c in range(a["action_features"].shape[-1]) if c not in cols + clamped[kind]]
+            assert np.array_equal(a["action_features"][..., rest], b["action_features"][..., rest])
+            compared += 1
+        actions = random_legal(obs_a, rng)
+        step_a, step_b = default.step(actions), metres.step(actions)
+        assert step_a[1:] == step_b[1:]
+        obs_a, obs_b = step_a[0], step_b[0]
+        if step_a[2]["__all__"] or step_a[3]["__all__"]:
+            assert default.core.metrics() == metres.core.metrics()
+            obs_a, _ = default.reset()
+            obs_b, _ = metres.reset()
+    assert compared > 100
 
 
 def test_a_padding_slot_raises_naming_the_worker_and_changes_nothing():

@@ -1,6 +1,6 @@
 # Issue 19's warehouse stretch: an HSNAC manager and workers trained on the small warehouse
 # (tune_configs/warehouse/small.yaml: 4 aisles, 4 AGVs, 2 pickers, 4 sectors) and run, without
-# retraining, on the thesis preset (thesis.yaml: 22 aisles, 24 AGVs, 8 pickers, 8 sectors).
+# retraining, on the thesis preset (thesis.yaml: 22 aisles, 16 AGVs, 8 pickers, 22 sectors).
 # model.layout_free: the actors read only the per-target action features (workers) and the
 # per-sector features (manager); the FC trunks over the layout-sized observation feed the critics
 # alone, so the exported artefact runs on any layout (`coopmarl infer ARTEFACT thesis.yaml`).

@@ -1,0 +1,365 @@
+"""One HSNAC for any warehouse (issue 19's stretch): layout-free actors trained on the small preset, run
+without retraining on the thesis preset, against PDM and FM there; per seed, per episode, raw data committed.
+
+Four steps, each one command (``RUN`` is a trial directory of ``hsnac_small_layout_free.yaml``, one per seed)::
+
+    # 1. every kept checkpoint of each run on validation episodes of the layout it was trained on
+    .venv/bin/python benchmarks/warehouse_transfer.py validate RUN [RUN ...] --out docs/results/warehouse/transfer
+    # 2. PDM and FM on the test episodes of every layout
+    .venv/bin/python benchmarks/warehouse_transfer.py baselines --out docs/results/warehouse/transfer
+    # 3. each run's checkpoint chosen on validation (RUN) and any RUN@ITERATION, on every layout's test episodes
+    .venv/bin/python benchmarks/warehouse_transfer.py collect RUN [RUN@300 ...] --out docs/results/warehouse/transfer
+    # 4. docs/results/warehouse_transfer.md's tables from those files (--check: does the page agree?); the
+    #    page's block for OUT is the one between <!-- NAME:begin --> and <!-- NAME:end -->, NAME = OUT's name
+    .venv/bin/python benchmarks/warehouse_transfer.py report docs/results/warehouse/transfer [--check]
+
+Layouts (``LAYOUTS``): ``small`` (``tune_configs/warehouse/small.yaml``, trained on) and ``thesis``
+(``thesis.yaml``: 22 aisles, 16 AGVs, 8 pickers, 22 sectors). Test episodes are ``episode_seeds(0, 50)`` of
+each layout, the seeds of ``warehouse_thesis_table.py`` (so the thesis-preset HSNAC trained there, read
+from ``docs/results/warehouse/thesis_fast``, is on the same episodes); validation episodes are
+``episode_seeds(20000, 20)`` of the training layout only: nothing of the thesis preset is looked at to
+choose a checkpoint. ``sampled`` draws each action from the policy, ``greedy`` takes the argmax (what
+``coopmarl infer`` runs). Each run's actors are exported, actor-only, to ``OUT/artefacts/<run>_it<N>/``;
+``coopmarl infer ARTEFACT tune_configs/warehouse/thesis.yaml`` plays them on the thesis preset.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+import warehouse_thesis_table as table  # benchmarks/ is on sys.path when run as a script
+from warehouse_table import ci95
+
+REPO = Path(__file__).resolve().parents[1]
+PAGE = REPO / "docs" / "results" / "warehouse_transfer.md"
+LAYOUTS = {"small": "tune_configs/warehouse/small.yaml", "thesis": "tune_configs/warehouse/thesis.yaml"}
+TRAINED_ON = "small"
+#: HSNAC trained at the thesis preset itself (issue 20's runs): the reference the transferred actor is read against
+THESIS_TRAINED = REPO / "docs" / "results" / "warehouse" / "thesis_fast"
+MODES = ("sampled", "greedy")
+
+
+def _env_config(layout: str):
+    import yaml
+
+    from envs.common.config import from_mapping
+    from envs.warehouse import WarehouseConfig
+
+    data = yaml.safe_load((REPO / LAYOUTS[layout]).read_text())
+    return from_mapping(WarehouseConfig, data["env"]["config"], prefix="env.config")
+
+
+def validation_file(layout: str) -> str:
+    """The validation record of ``layout``: ``validation.json`` for the training layout (the checkpoint
+    choice), ``validation_<layout>.json`` for another (a deployment-time choice on the target itself)."""
+    return table.VALIDATION_FILE if layout == TRAINED_ON else f"validation_{layout}.json"
+
+
+def cmd_validate(args) -> None:
+    """Every kept checkpoint of each run (``--every K``: those of iterations divisible by K), sampled, on
+    ``layout``'s validation episodes; ``OUT/<validation_file(layout)>``, written after each checkpoint
+    (checkpoints already in the file are skipped), in :func:`warehouse_thesis_table.cmd_validate`'s format."""
+    import torch
+    from warehouse_hsnac import trial_dir
+
+    from envs.common.stats import episode_seeds
+    from envs.warehouse.hierarchy import WarehouseHierarchy
+    from rllib_ext.checkpoints import checkpoints_by_iteration
+    from rllib_ext.warehouse.config import hierarchy_config
+
+    torch.set_num_threads(1)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / validation_file(args.layout)
+    data = json.loads(path.read_text()) if path.exists() else {}
+    if data and (data["seed"], data["episodes"]) != (args.seed, args.episodes):
+        raise SystemExit(f"{path}: made with --seed {data['seed']} --episodes {data['episodes']}; use those")
+    data |= {"seed": args.seed, "episodes": args.episodes, "mode": "sampled", "layout": args.layout}
+    runs = data.setdefault("runs", {})
+    seeds = episode_seeds(args.seed, args.episodes)
+    config = _env_config(args.layout)
+    for run in map(Path, args.runs):
+        entry = runs.setdefault(run.name, {"checkpoints": {}})
+        for iteration, checkpoint in checkpoints_by_iteration(trial_dir(run)).items():
+            if str(iteration) in entry["checkpoints"] or iteration % args.every:
+                continue
+            _, model, _, modules = table._policy_of(checkpoint)
+            env = WarehouseHierarchy(config, hierarchy_config(model))
+            per_episode, _, wall = table._play(env, modules, seeds, "sampled", args.seed, f"{run.name}@{iteration}")
+            entry["checkpoints"][str(iteration)] = {
+                "checkpoint": checkpoint.name,
+                "sampled": per_episode,
+                "wall_s": wall,
+            }
+            path.write_text(json.dumps(data, indent=1) + "\n")
+            print(f"{run.name}@{iteration} on {args.layout}: {_rate(per_episode):.2f}", flush=True)
+    print(f"wrote {path}", flush=True)
+
+
+def cmd_baselines(args) -> None:
+    from envs.common.stats import episode_seeds
+    from envs.warehouse import run_baseline
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    seeds = episode_seeds(args.seed, args.episodes)
+    record = {"evaluation_seed": args.seed, "layouts": {}}
+    for layout in LAYOUTS:
+        config = _env_config(layout)
+        record["layouts"][layout] = {"config": LAYOUTS[layout]}
+        for h in ("pdm", "fm"):
+            record["layouts"][layout][h] = run_baseline(config, h, seeds)
+            print(f"{layout} {h}: done", file=sys.stderr, flush=True)
+    (out / "baselines.json").write_text(json.dumps(record, indent=1) + "\n")
+    print(f"wrote {out / 'baselines.json'}")
+
+
+def cmd_collect(args) -> None:
+    import torch
+    from warehouse_hsnac import trial_dir
+
+    from envs.common.stats import episode_seeds
+    from envs.warehouse.hierarchy import WarehouseHierarchy
+    from rllib_ext.export import export
+    from rllib_ext.warehouse.config import hierarchy_config
+
+    torch.set_num_threads(1)
+    out = Path(args.out)
+    validation_path = out / table.VALIDATION_FILE
+    chosen = table.chosen_on_validation(json.loads(validation_path.read_text())) if validation_path.exists() else {}
+    seeds = episode_seeds(args.seed, args.episodes)
+    for spec in args.runs:
+        run, at = table._run_spec(spec)
+        if at is None:
+            if run.name not in chosen:
+                raise SystemExit(f"{run}: not in {validation_path}; run `validate` first or name RUN@ITERATION")
+            at = int(chosen[run.name])
+        trial = trial_dir(run)
+        checkpoint, saved_at = table._checkpoint(trial, at)
+        experiment, model, _, modules = table._policy_of(checkpoint)
+        if not model.layout_free:
+            raise SystemExit(f"{run}: trained without model.layout_free; its actors read the layout-sized observation")
+        full = table._curve(trial)
+        keep = sum(i <= saved_at for i in full["iteration"])
+        curve = {k: v[:keep] for k, v in full.items()}
+        record = {
+            "run": f"{run.name}_it{saved_at}",
+            "training_seed": experiment.sections["training"].seed,
+            "checkpoint_iteration": saved_at,
+            # chosen on the small preset's validation episodes when collected (the report reads the choice
+            # from the validation files themselves)
+            "chosen_on_validation": chosen.get(run.name) == str(saved_at),
+            "training_wall_s": curve["time_s"][-1],
+            "episodes_trained": curve["episodes"][-1],
+            "evaluation_seed": args.seed,
+            "curve": curve,
+            "layouts": {},
+        }
+        for layout in LAYOUTS:
+            env = WarehouseHierarchy(_env_config(layout), hierarchy_config(model))
+            record["layouts"][layout] = {}
+            for mode in MODES:
+                per_episode, _, wall = table._play(env, modules, seeds, mode, args.seed, f"{record['run']} {layout}")
+                record["layouts"][layout][mode] = per_episode
+                record["layouts"][layout][f"{mode}_wall_s"] = wall
+        art = out / "artefacts" / record["run"]
+        if art.exists():
+            shutil.rmtree(art)
+        export(checkpoint, art)
+        record["artefact"] = str(art.relative_to(out))
+        path = out / f"{record['run']}.json"
+        path.write_text(json.dumps(record, indent=1) + "\n")
+        print(f"wrote {path}", flush=True)
+
+
+# ------------------------------------------------------------------------------------------------ report
+def _rate(episodes: list[dict]) -> float:
+    return float(np.mean([m["picker_pick_rate"] for m in episodes]))
+
+
+def _load(raw: Path) -> tuple[dict, list[dict], dict[str, dict]]:
+    """The baselines, every collected record and ``{layout: validation record}`` of ``raw``."""
+    base = json.loads((raw / "baselines.json").read_text())
+    runs = [json.loads(p.read_text()) for p in sorted(raw.glob("*_it*.json"))]
+    runs.sort(key=lambda r: (r["checkpoint_iteration"], r["training_seed"]))
+    validations = {
+        layout: json.loads((raw / validation_file(layout)).read_text())
+        for layout in LAYOUTS
+        if (raw / validation_file(layout)).exists()
+    }
+    return base, runs, validations
+
+
+def _chosen(validation: dict, runs: list[dict], what: str) -> list[dict]:
+    """The records of each run's checkpoint chosen on ``validation`` (SystemExit naming the one to collect)."""
+    by_name = {r["run"]: r for r in runs}
+    out = []
+    for run, iteration in table.chosen_on_validation(validation).items():
+        if f"{run}_it{iteration}" not in by_name:
+            raise SystemExit(
+                f"{run}: its checkpoint chosen on {what} (iteration {iteration}) has no test record; "
+                f"run `collect RUN@{iteration}`"
+            )
+        out.append(by_name[f"{run}_it{iteration}"])
+    return sorted(out, key=lambda r: r["training_seed"])
+
+
+def _thesis_trained() -> list[dict]:
+    """The thesis-preset HSNAC runs' records of their checkpoints chosen on validation (issue 20's table)."""
+    _, runs = table._load(THESIS_TRAINED)
+    validation = json.loads((THESIS_TRAINED / table.VALIDATION_FILE).read_text())
+    return table._chosen_runs(validation, runs)["HSNAC"]
+
+
+def _seed_row(label: str, rates: list[float], pdm: float, fm: float, extra: str) -> str:
+    mean = float(np.mean(rates))
+    std = float(np.std(rates, ddof=1)) if len(rates) > 1 else float("nan")
+    return f"| {label} | {mean:.2f} ± {std:.2f} | {mean / pdm - 1:+.1%} | {mean / fm - 1:+.1%} | {extra} |"
+
+
+#: How each validation record's choice is named in the tables.
+CHOICE = {
+    "small": "checkpoint chosen on validation (small preset)",
+    "thesis": "checkpoint chosen on the thesis preset's validation episodes",
+}
+
+
+def tables(base: dict, runs: list[dict], validations: dict[str, dict], reference: list[dict], name: str) -> str:
+    n = len(base["layouts"]["thesis"]["pdm"])
+    chosen = {layout: _chosen(v, runs, CHOICE[layout]) for layout, v in validations.items()}
+    marks = {layout: {r["run"] for r in group} for layout, group in chosen.items()}
+    lines = [
+        f"Test episodes: `episode_seeds({base['evaluation_seed']}, {n})` of each layout, the same for every row. "
+        "Per run: picker pick rate (order lines per picker-hour), mean ± 95 % CI over the episodes. Raw data: "
+        f"`warehouse/{name}/`.",
+        "",
+        "| run (trained on small) | iteration | chosen on validation of | small, sampled | small, greedy | "
+        "thesis preset, sampled | thesis preset, greedy | thesis preset, orders completed (sampled) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in runs:
+        cells = []
+        for layout in LAYOUTS:
+            for mode in MODES:
+                rates = [m["picker_pick_rate"] for m in r["layouts"][layout][mode]]
+                cells.append(f"{np.mean(rates):.2f} ± {ci95(rates):.2f}")
+        done = float(np.mean([m["completed"] for m in r["layouts"]["thesis"]["sampled"]]))
+        mark = ", ".join(layout for layout in marks if r["run"] in marks[layout])
+        lines.append(
+            f"| seed {r['training_seed']} | {r['checkpoint_iteration']} | {mark} | "
+            + " | ".join(cells)
+            + f" | {done:.2f} |"
+        )
+    for h in ("pdm", "fm"):
+        cells = []
+        for layout in LAYOUTS:
+            rates = [m["picker_pick_rate"] for m in base["layouts"][layout][h]]
+            cells.append(f"{np.mean(rates):.2f} ± {ci95(rates):.2f}")
+        done = float(np.mean([m["completed"] for m in base["layouts"]["thesis"][h]]))
+        lines.append(f"| {h.upper()} | | | {cells[0]} | | {cells[1]} | | {done:.2f} |")
+    groups = {CHOICE[layout]: group for layout, group in chosen.items()}
+    for it in sorted({r["checkpoint_iteration"] for r in runs}):
+        group = [r for r in runs if r["checkpoint_iteration"] == it]
+        if len({r["training_seed"] for r in group}) > 1:  # a row is a seed mean; a lone seed is in the table above
+            groups[f"iteration {it}"] = group
+    for layout in LAYOUTS:
+        pdm, fm = _rate(base["layouts"][layout]["pdm"]), _rate(base["layouts"][layout]["fm"])
+        lines += [
+            "",
+            f"**{layout}** ({LAYOUTS[layout]}): mean of the seeds' means ± std over seeds; PDM {pdm:.2f}, FM {fm:.2f}.",
+            "",
+            "| policy | picker pick rate | vs PDM | vs FM | iterations (per seed) |",
+            "|---|---|---|---|---|",
+        ]
+        for label, group in groups.items():
+            for mode in MODES:
+                rates = [_rate(r["layouts"][layout][mode]) for r in group]
+                its = ", ".join(str(r["checkpoint_iteration"]) for r in group)
+                lines.append(_seed_row(f"layout-free HSNAC trained on small, {label}, {mode}", rates, pdm, fm, its))
+        if layout == "thesis":
+            for mode in MODES:
+                rates = [_rate(r[mode]) for r in reference]
+                its = ", ".join(str(table._iteration(r)) for r in reference)
+                label = f"HSNAC trained on the thesis preset (issue 20), chosen on validation, {mode}"
+                lines.append(_seed_row(label, rates, pdm, fm, its))
+    for layout, validation in validations.items():
+        picks = table.chosen_on_validation(validation)
+        lines += [
+            "",
+            f"Validation on {layout} ({CHOICE[layout]}): checkpoints of each run, sampled, on "
+            f"`episode_seeds({validation['seed']}, {validation['episodes']})` of {LAYOUTS[layout]}; the highest "
+            "mean picker pick rate is chosen.",
+            "",
+            "| run | iterations validated | chosen | its validation picker pick rate |",
+            "|---|---|---|---|",
+        ]
+        for run, entry in validation["runs"].items():
+            its = sorted(entry["checkpoints"], key=int)
+            best = entry["checkpoints"][picks[run]]["sampled"]
+            lines.append(f"| {run} | {', '.join(its)} | {picks[run]} | {_rate(best):.2f} |")
+    return "\n".join(lines) + "\n"
+
+
+def markers(raw: Path) -> tuple[str, str]:
+    """The page's block for the raw data in ``raw``: ``<!-- NAME:begin -->`` ... ``<!-- NAME:end -->``."""
+    return f"<!-- {raw.name}:begin -->", f"<!-- {raw.name}:end -->"
+
+
+def cmd_report(args) -> int:
+    page = PAGE.read_text()
+    raw = Path(args.raw)
+    begin, end = markers(raw)
+    if begin not in page or end not in page:
+        raise SystemExit(f"{PAGE}: no {begin} ... {end} block")
+    head, rest = page.split(begin, 1)
+    _, tail = rest.split(end, 1)
+    base, runs, validations = _load(raw)
+    new = head + begin + "\n" + tables(base, runs, validations, _thesis_trained(), raw.name) + end + tail
+    if args.check:
+        if new != page:
+            print(f"{PAGE} disagrees with {args.raw}: rerun without --check", file=sys.stderr)
+            return 1
+        return 0
+    PAGE.write_text(new)
+    print(f"wrote {PAGE}")
+    return 0
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    v = sub.add_parser("validate")
+    v.add_argument("runs", nargs="+")
+    v.add_argument("--episodes", type=int, default=20)
+    v.add_argument("--seed", type=int, default=table.VALIDATION_SEED)
+    v.add_argument("--out", required=True)
+    v.add_argument("--layout", choices=list(LAYOUTS), default=TRAINED_ON, help="whose validation episodes")
+    v.add_argument("--every", type=int, default=1, help="only the checkpoints of iterations divisible by this")
+    b = sub.add_parser("baselines")
+    b.add_argument("--episodes", type=int, default=50)
+    b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--out", required=True)
+    c = sub.add_parser("collect")
+    c.add_argument("runs", nargs="+")
+    c.add_argument("--episodes", type=int, default=50)
+    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--out", required=True)
+    r = sub.add_parser("report")
+    r.add_argument("raw")
+    r.add_argument("--check", action="store_true")
+    args = parser.parse_args()
+    os.chdir(REPO)
+    if args.cmd == "report":
+        return cmd_report(args)
+    {"validate": cmd_validate, "baselines": cmd_baselines, "collect": cmd_collect}[args.cmd](args)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
