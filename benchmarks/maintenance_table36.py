@@ -261,6 +261,10 @@ def _collect(trials: list[dict], scratch: Path, episodes: int, work: Path, keep:
                     m = run_episode(core, policy, s).metrics()
                     records.append(_record("heuristic", label, topology, None, split, s, m))
     DATA.mkdir(parents=True, exist_ok=True)
+    wall = (work / "log.txt").read_text().splitlines() if (work / "log.txt").exists() else []
+    if keep is not None:  # the other sweeps' lines as the last collect recorded them, then this work dir's
+        kept = [line for line in keep["raw"].get("wall_clock", []) if line.split(":")[0] not in keep["only"]]
+        wall = kept + [line for line in wall if line.split(":")[0] in keep["only"]]
     header = json.dumps(
         {
             "episodes": episodes,
@@ -269,7 +273,7 @@ def _collect(trials: list[dict], scratch: Path, episodes: int, work: Path, keep:
             "policy": "exported actor, greedy (argmax), no Ray",
             "env_configs": {k: to_mapping(v) for k, v in configs.items()},
             "trials": meta,
-            "wall_clock": (work / "log.txt").read_text().splitlines() if (work / "log.txt").exists() else [],
+            "wall_clock": wall,
             "machine": f"{platform.machine()}, {os.cpu_count()} cores",
             "records": [],
         },

@@ -203,8 +203,7 @@ def _chosen(validation: dict, runs: list[dict], what: str) -> list[dict]:
     for run, iteration in table.chosen_on_validation(validation).items():
         if f"{run}_it{iteration}" not in by_name:
             raise SystemExit(
-                f"{run}: its checkpoint chosen on {what} (iteration {iteration}) has no test record; "
-                f"run `collect RUN@{iteration}`"
+                f"{run}: the {what} (iteration {iteration}) has no test record; run `collect RUN@{iteration}`"
             )
         out.append(by_name[f"{run}_it{iteration}"])
     return sorted(out, key=lambda r: r["training_seed"])
@@ -240,8 +239,9 @@ def tables(base: dict, runs: list[dict], validations: dict[str, dict], reference
         f"`warehouse/{name}/`.",
         "",
         "| run (trained on small) | iteration | chosen on validation of | small, sampled | small, greedy | "
-        "thesis preset, sampled | thesis preset, greedy | thesis preset, orders completed (sampled) |",
-        "|---|---|---|---|---|---|---|---|",
+        "thesis preset, sampled | thesis preset, greedy | thesis preset, sampled: orders completed | "
+        "thesis preset, sampled: picker distance (m) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in runs:
         cells = []
@@ -249,20 +249,22 @@ def tables(base: dict, runs: list[dict], validations: dict[str, dict], reference
             for mode in MODES:
                 rates = [m["picker_pick_rate"] for m in r["layouts"][layout][mode]]
                 cells.append(f"{np.mean(rates):.2f} ± {ci95(rates):.2f}")
-        done = float(np.mean([m["completed"] for m in r["layouts"]["thesis"]["sampled"]]))
+        eps = r["layouts"]["thesis"]["sampled"]
+        done, walk = (float(np.mean([m[k] for m in eps])) for k in ("completed", "picker_distance_m"))
         mark = ", ".join(layout for layout in marks if r["run"] in marks[layout])
         lines.append(
             f"| seed {r['training_seed']} | {r['checkpoint_iteration']} | {mark} | "
             + " | ".join(cells)
-            + f" | {done:.2f} |"
+            + f" | {done:.2f} | {walk:.0f} |"
         )
     for h in ("pdm", "fm"):
         cells = []
         for layout in LAYOUTS:
             rates = [m["picker_pick_rate"] for m in base["layouts"][layout][h]]
             cells.append(f"{np.mean(rates):.2f} ± {ci95(rates):.2f}")
-        done = float(np.mean([m["completed"] for m in base["layouts"]["thesis"][h]]))
-        lines.append(f"| {h.upper()} | | | {cells[0]} | | {cells[1]} | | {done:.2f} |")
+        eps = base["layouts"]["thesis"][h]
+        done, walk = (float(np.mean([m[k] for m in eps])) for k in ("completed", "picker_distance_m"))
+        lines.append(f"| {h.upper()} | | | {cells[0]} | | {cells[1]} | | {done:.2f} | {walk:.0f} |")
     groups = {CHOICE[layout]: group for layout, group in chosen.items()}
     for it in sorted({r["checkpoint_iteration"] for r in runs}):
         group = [r for r in runs if r["checkpoint_iteration"] == it]
@@ -296,14 +298,45 @@ def tables(base: dict, runs: list[dict], validations: dict[str, dict], reference
             f"`episode_seeds({validation['seed']}, {validation['episodes']})` of {LAYOUTS[layout]}; the highest "
             "mean picker pick rate is chosen.",
             "",
-            "| run | iterations validated | chosen | its validation picker pick rate |",
-            "|---|---|---|---|",
+            "| run | chosen | validation picker pick rate per iteration (the chosen one in bold) |",
+            "|---|---|---|",
         ]
         for run, entry in validation["runs"].items():
-            its = sorted(entry["checkpoints"], key=int)
-            best = entry["checkpoints"][picks[run]]["sampled"]
-            lines.append(f"| {run} | {', '.join(its)} | {picks[run]} | {_rate(best):.2f} |")
+            cells = []
+            for it in sorted(entry["checkpoints"], key=int):
+                cell = f"{it}: {_rate(entry['checkpoints'][it]['sampled']):.1f}"
+                cells.append(f"**{cell}**" if it == picks[run] else cell)
+            lines.append(f"| {run} | {picks[run]} | {', '.join(cells)} |")
     return "\n".join(lines) + "\n"
+
+
+def save_figure(raw: Path, base: dict, validations: dict[str, dict]) -> Path:
+    """``raw/validation.png``: each run's validation picker pick rate against the iteration of its checkpoint,
+    one panel per layout validated (small: the layout trained on; thesis: run there without retraining), with
+    PDM's and FM's test means on that layout as lines."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6 * len(validations), 4.5), dpi=110)
+    FigureCanvasAgg(fig)
+    axes = np.atleast_1d(fig.subplots(1, len(validations), sharey=True))
+    for ax, (layout, validation) in zip(axes, validations.items()):
+        for k, (run, entry) in enumerate(validation["runs"].items()):
+            its = sorted(entry["checkpoints"], key=int)
+            rates = [_rate(entry["checkpoints"][it]["sampled"]) for it in its]
+            ax.plot([int(it) for it in its], rates, marker="o", markersize=3, color=f"C{k}", label=run)
+        for name, colour in (("pdm", "black"), ("fm", "grey")):
+            level = _rate(base["layouts"][layout][name])
+            ax.axhline(level, color=colour, linestyle="--", linewidth=1, label=f"{name.upper()} ({level:.1f}, test)")
+        ax.set_title(f"validation on {layout} ({validation['episodes']} episodes, sampled)")
+        ax.set_xlabel("training iteration of the checkpoint (trained on small)")
+    axes[0].set_ylabel("picker pick rate (lines/h)")
+    axes[-1].legend(fontsize=7, loc="lower right")
+    fig.suptitle(f"Layout-free HSNAC trained on the small preset ({raw.name})")
+    fig.tight_layout()
+    path = raw / "validation.png"
+    fig.savefig(path)
+    return path
 
 
 def markers(raw: Path) -> tuple[str, str]:
@@ -328,6 +361,7 @@ def cmd_report(args) -> int:
         return 0
     PAGE.write_text(new)
     print(f"wrote {PAGE}")
+    print(f"wrote {save_figure(raw, base, validations)}")
     return 0
 
 

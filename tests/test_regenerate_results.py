@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -198,11 +200,17 @@ def test_committed_warehouse_actors_reproduce_their_greedy_episodes():
             assert counts.tolist() == run["greedy_picker_sector_counts"][0], run["run"]
 
 
-def test_regenerate_warehouse_transfer_table_from_raw_data():
-    check_page("benchmarks/warehouse_transfer.py", "report", "docs/results/warehouse/transfer")
+def test_regenerate_warehouse_transfer_tables_from_raw_data():
+    for name in WAREHOUSE_TRANSFER:
+        check_page("benchmarks/warehouse_transfer.py", "report", f"docs/results/warehouse/{name}")
 
 
-def test_committed_layout_free_warehouse_actors_replay_the_thesis_preset():
+#: The raw-data directories of docs/results/warehouse_transfer.md (one per variant).
+WAREHOUSE_TRANSFER = ("transfer", "transfer_m20")
+
+
+@pytest.mark.parametrize("name", WAREHOUSE_TRANSFER)
+def test_committed_layout_free_warehouse_actors_replay_the_thesis_preset(name):
     """The transfer rows are what the committed actors do: each run's layout-free actors (trained on the small
     preset), rebuilt from their plain tensors without Ray, replay their first greedy episode of the thesis
     preset, and of the small preset, with the metrics in their raw file."""
@@ -216,7 +224,7 @@ def test_committed_layout_free_warehouse_actors_replay_the_thesis_preset():
     from envs.warehouse.hierarchy import HierarchyConfig, WarehouseHierarchy
     from rllib_ext.warehouse.deploy import ExportedWarehousePolicy, run_episode
 
-    data = REPO / "docs" / "results" / "warehouse" / "transfer"
+    data = REPO / "docs" / "results" / "warehouse" / name
     runs = [json.loads(p.read_text()) for p in sorted(data.glob("*_it*.json"))]
     assert len({r["training_seed"] for r in runs}) >= 3, "three training seeds committed"
     for run in runs:
