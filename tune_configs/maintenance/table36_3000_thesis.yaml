@@ -4,9 +4,8 @@
 # 3,000 episodes of 100 steps, 3 seeds, both topologies, on the vector sampler (per-agent
 # semantics). 400-agent-step minibatches (about 9 A2C steps per 400-env-step batch), the setting the
 # diag_thesis_rates run (LSTM off) trained well with. The critic LSTM starts each training sequence
-# (max_seq_len 20) from a zero state. commMAAC: table36_3000_thesis_comm.yaml. IAC is not in this
-# row: its local critic needs RLlib's stock per-agent EnvRunner, where the LSTM costs about 2 s per
-# iteration (docs/results/maintenance_table36.md).
+# (max_seq_len 20) from a zero state. commMAAC: table36_3000_thesis_comm.yaml. IAC:
+# table36_3000_thesis_iac.yaml (its local critic trains on RLlib's stock per-agent EnvRunner).
 base: table36_3000.yaml
 algorithm:
   actor_lr: 1.0e-4
