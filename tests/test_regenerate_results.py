@@ -239,3 +239,7 @@ def test_committed_layout_free_warehouse_actors_replay_the_thesis_preset(name):
             view = WarehouseHierarchy(env_config, from_mapping(HierarchyConfig, meta["hierarchy"]))
             run_episode(view, policy, episode_seeds(run["evaluation_seed"], 1)[0])
             assert view.core.metrics() == run["layouts"][layout]["greedy"][0], (run["run"], layout)
+
+
+def test_regenerate_referential_message_set_size_table_from_raw_data():
+    check_page("scripts/referential_sizes_report.py")
