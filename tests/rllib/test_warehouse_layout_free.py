@@ -121,7 +121,15 @@ def test_the_learner_module_acts_without_the_observation_but_values_with_it(trai
 
 def test_programs_weights_and_modules_agree_on_a_larger_layout(trained):
     art = trained["art"]
-    torch.set_num_threads(1)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # tiny forward passes: on 2 busy cores a second thread only contends
+    try:
+        _agree_on_the_small_preset(trained, art)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _agree_on_the_small_preset(trained, art: Path) -> None:
     program, rebuilt = ExportedWarehousePolicy(art), ExportedWarehousePolicy(art, weights_only=True)
     modules = {mid: load_module(trained["checkpoint"], mid) for mid in ("manager", "agv", "picker")}
     view = small_view(art)
