@@ -188,30 +188,43 @@ def cmd_validate(args) -> None:
     Written after each checkpoint, so an interrupted run keeps what is done; checkpoints already in
     the file are skipped. The report chooses each run's checkpoint by its validation picker pick rate.
     """
+    validate_checkpoints(args.runs, Path(args.out) / VALIDATION_FILE, args.seed, args.episodes)
+
+
+def validate_checkpoints(runs, path: Path, seed: int, episodes: int, env_config=None, every: int = 1, tag=None):
+    """:func:`cmd_validate` into ``path``: each run's kept checkpoints of iterations divisible by ``every``,
+    sampled, on ``episode_seeds(seed, episodes)``, in the env of its own experiment or, with ``env_config``,
+    on that layout (one view per hierarchy config, built once). ``tag`` (a dict) is stored with the record."""
     import torch
     from warehouse_hsnac import trial_dir  # benchmarks/ is on sys.path when run as a script
 
     from envs.common.stats import episode_seeds
+    from envs.warehouse.hierarchy import WarehouseHierarchy
     from rllib_ext.checkpoints import checkpoints_by_iteration
+    from rllib_ext.warehouse.config import hierarchy_config
 
     torch.set_num_threads(1)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / VALIDATION_FILE
+    path.parent.mkdir(parents=True, exist_ok=True)
     data = json.loads(path.read_text()) if path.exists() else {}
-    if data and (data["seed"], data["episodes"]) != (args.seed, args.episodes):
+    if data and (data["seed"], data["episodes"]) != (seed, episodes):
         raise SystemExit(f"{path}: made with --seed {data['seed']} --episodes {data['episodes']}; use those")
-    data |= {"seed": args.seed, "episodes": args.episodes, "mode": "sampled"}
-    runs = data.setdefault("runs", {})
-    seeds = episode_seeds(args.seed, args.episodes)
-    for run in map(Path, args.runs):
+    data |= {"seed": seed, "episodes": episodes, "mode": "sampled", **(tag or {})}
+    records = data.setdefault("runs", {})
+    seeds = episode_seeds(seed, episodes)
+    views: dict = {}
+    for run in map(Path, runs):
         trial = trial_dir(run)
-        entry = runs.setdefault(run.name, {"checkpoints": {}})
+        entry = records.setdefault(run.name, {"checkpoints": {}})
         for iteration, checkpoint in checkpoints_by_iteration(trial).items():
-            if str(iteration) in entry["checkpoints"]:
+            if str(iteration) in entry["checkpoints"] or iteration % every:
                 continue
-            _, _, env, modules = _policy_of(checkpoint)
-            per_episode, _, wall = _play(env, modules, seeds, "sampled", args.seed, f"{run.name}@{iteration}")
+            _, model, env, modules = _policy_of(checkpoint)
+            if env_config is not None:
+                hierarchy = hierarchy_config(model)
+                if hierarchy not in views:
+                    views[hierarchy] = WarehouseHierarchy(env_config, hierarchy)
+                env = views[hierarchy]
+            per_episode, _, wall = _play(env, modules, seeds, "sampled", seed, f"{run.name}@{iteration}")
             entry["checkpoints"][str(iteration)] = {
                 "checkpoint": checkpoint.name,
                 "sampled": per_episode,

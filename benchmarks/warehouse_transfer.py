@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 import warehouse_thesis_table as table  # benchmarks/ is on sys.path when run as a script
+from results_page import rewrite_between
 from warehouse_table import ci95
 
 REPO = Path(__file__).resolve().parents[1]
@@ -64,42 +65,10 @@ def validation_file(layout: str) -> str:
 def cmd_validate(args) -> None:
     """Every kept checkpoint of each run (``--every K``: those of iterations divisible by K), sampled, on
     ``layout``'s validation episodes; ``OUT/<validation_file(layout)>``, written after each checkpoint
-    (checkpoints already in the file are skipped), in :func:`warehouse_thesis_table.cmd_validate`'s format."""
-    import torch
-    from warehouse_hsnac import trial_dir
-
-    from envs.common.stats import episode_seeds
-    from envs.warehouse.hierarchy import WarehouseHierarchy
-    from rllib_ext.checkpoints import checkpoints_by_iteration
-    from rllib_ext.warehouse.config import hierarchy_config
-
-    torch.set_num_threads(1)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / validation_file(args.layout)
-    data = json.loads(path.read_text()) if path.exists() else {}
-    if data and (data["seed"], data["episodes"]) != (args.seed, args.episodes):
-        raise SystemExit(f"{path}: made with --seed {data['seed']} --episodes {data['episodes']}; use those")
-    data |= {"seed": args.seed, "episodes": args.episodes, "mode": "sampled", "layout": args.layout}
-    runs = data.setdefault("runs", {})
-    seeds = episode_seeds(args.seed, args.episodes)
+    (checkpoints already in the file are skipped): :func:`warehouse_thesis_table.validate_checkpoints`."""
+    path = Path(args.out) / validation_file(args.layout)
     config = _env_config(args.layout)
-    for run in map(Path, args.runs):
-        entry = runs.setdefault(run.name, {"checkpoints": {}})
-        for iteration, checkpoint in checkpoints_by_iteration(trial_dir(run)).items():
-            if str(iteration) in entry["checkpoints"] or iteration % args.every:
-                continue
-            _, model, _, modules = table._policy_of(checkpoint)
-            env = WarehouseHierarchy(config, hierarchy_config(model))
-            per_episode, _, wall = table._play(env, modules, seeds, "sampled", args.seed, f"{run.name}@{iteration}")
-            entry["checkpoints"][str(iteration)] = {
-                "checkpoint": checkpoint.name,
-                "sampled": per_episode,
-                "wall_s": wall,
-            }
-            path.write_text(json.dumps(data, indent=1) + "\n")
-            print(f"{run.name}@{iteration} on {args.layout}: {_rate(per_episode):.2f}", flush=True)
-    print(f"wrote {path}", flush=True)
+    table.validate_checkpoints(args.runs, path, args.seed, args.episodes, config, args.every, {"layout": args.layout})
 
 
 def cmd_baselines(args) -> None:
@@ -134,6 +103,7 @@ def cmd_collect(args) -> None:
     validation_path = out / table.VALIDATION_FILE
     chosen = table.chosen_on_validation(json.loads(validation_path.read_text())) if validation_path.exists() else {}
     seeds = episode_seeds(args.seed, args.episodes)
+    views: dict = {}
     for spec in args.runs:
         run, at = table._run_spec(spec)
         if at is None:
@@ -162,7 +132,10 @@ def cmd_collect(args) -> None:
             "layouts": {},
         }
         for layout in LAYOUTS:
-            env = WarehouseHierarchy(_env_config(layout), hierarchy_config(model))
+            key = (layout, hierarchy_config(model))
+            if key not in views:  # the thesis preset's shortest-path tables take a while: build each view once
+                views[key] = WarehouseHierarchy(_env_config(layout), key[1])
+            env = views[key]
             record["layouts"][layout] = {}
             for mode in MODES:
                 per_episode, _, wall = table._play(env, modules, seeds, mode, args.seed, f"{record['run']} {layout}")
@@ -345,24 +318,17 @@ def markers(raw: Path) -> tuple[str, str]:
 
 
 def cmd_report(args) -> int:
-    page = PAGE.read_text()
     raw = Path(args.raw)
     begin, end = markers(raw)
-    if begin not in page or end not in page:
+    if begin not in PAGE.read_text() or end not in PAGE.read_text():
         raise SystemExit(f"{PAGE}: no {begin} ... {end} block")
-    head, rest = page.split(begin, 1)
-    _, tail = rest.split(end, 1)
     base, runs, validations = _load(raw)
-    new = head + begin + "\n" + tables(base, runs, validations, _thesis_trained(), raw.name) + end + tail
-    if args.check:
-        if new != page:
-            print(f"{PAGE} disagrees with {args.raw}: rerun without --check", file=sys.stderr)
-            return 1
-        return 0
-    PAGE.write_text(new)
-    print(f"wrote {PAGE}")
-    print(f"wrote {save_figure(raw, base, validations)}")
-    return 0
+    body = tables(base, runs, validations, _thesis_trained(), raw.name)
+    rc = rewrite_between(PAGE, begin, end, body, args.check, f"run benchmarks/warehouse_transfer.py report {raw}")
+    if not args.check:
+        print(f"wrote {PAGE}")
+        print(f"wrote {save_figure(raw, base, validations)}")
+    return rc
 
 
 def main() -> int:

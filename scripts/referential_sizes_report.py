@@ -21,9 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from rllib_ext.plots import t975
-
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "benchmarks"))
+from results_page import rewrite_between, seed_stats  # noqa: E402  (benchmarks/ is not a package)
+
 RUNS = REPO / "docs" / "results" / "referential_sizes" / "runs"
 PAGE = REPO / "docs" / "results" / "referential.md"
 FIGURE = REPO / "docs" / "results" / "referential_sizes" / "message_set_size_test.png"
@@ -58,9 +59,7 @@ def first_epoch(rows: list[dict], level: float) -> str:
 
 def ci95(values: list[float]) -> float:
     """Half-width of the 95 % Student-t interval of the mean (nan for one value)."""
-    if len(values) < 2:
-        return float("nan")
-    return float(t975(len(values) - 1) * np.std(values, ddof=1) / np.sqrt(len(values)))
+    return seed_stats(values)[2]
 
 
 def table(runs: dict[int, dict[int, list[dict]]]) -> str:
@@ -118,22 +117,14 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true", help="exit 1 when the page disagrees with the runs")
     args = parser.parse_args()
-    page = PAGE.read_text()
-    if BEGIN not in page or END not in page:
+    if BEGIN not in PAGE.read_text() or END not in PAGE.read_text():
         raise SystemExit(f"{PAGE}: no {BEGIN} ... {END} block")
-    head, rest = page.split(BEGIN, 1)
-    _, tail = rest.split(END, 1)
     runs = load_runs()
-    new = head + BEGIN + "\n" + table(runs) + END + tail
-    if args.check:
-        if new != page:
-            print(f"{PAGE} disagrees with {RUNS}: rerun without --check", file=sys.stderr)
-            return 1
-        return 0
-    PAGE.write_text(new)
-    print(f"wrote {PAGE}")
-    print(f"wrote {figure(runs)}")
-    return 0
+    rc = rewrite_between(PAGE, BEGIN, END, table(runs), args.check, "run scripts/referential_sizes_report.py")
+    if not args.check:
+        print(f"wrote {PAGE}")
+        print(f"wrote {figure(runs)}")
+    return rc
 
 
 if __name__ == "__main__":

@@ -23,11 +23,12 @@ from ray.rllib.core.columns import Columns
 from envs.common.config import ConfigError, from_mapping
 from envs.warehouse.core import WarehouseConfig
 from envs.warehouse.hierarchy import HierarchyConfig, WarehouseHierarchy, agent_type
-from rllib_ext.checkpoints import load_module, write_experiment
+from rllib_ext.checkpoints import load_module
 from rllib_ext.experiment import load_experiment
 from rllib_ext.export import export, file_hashes
 from rllib_ext.warehouse.deploy import ExportedWarehousePolicy
 from rllib_ext.warehouse.weights import FREE_MANAGER_KIND, FREE_WORKER_KIND
+from tests.rllib.inprocess import train_and_save
 
 pytestmark = pytest.mark.slow
 
@@ -40,28 +41,11 @@ LAYOUT_FREE = ["model.action_features=true", "model.layout_free=true", "model.ta
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory) -> dict[str, Path]:
     """The checkpoint of two real training iterations (layout-free HSNAC on the tiny preset) and its artefact."""
-    import ray
-
-    from rllib_ext.training import build_algorithm_config
-
     tmp = tmp_path_factory.mktemp("warehouse_layout_free")
-    ours = not ray.is_initialized()
-    try:
-        experiment = load_experiment(TINY, ["training.iterations=2", *LAYOUT_FREE])
-        algo = build_algorithm_config(experiment).build_algo()
-        try:
-            for _ in range(2):
-                result = algo.train()
-            checkpoint = tmp / "checkpoint"
-            algo.save_to_path(str(checkpoint))
-        finally:
-            algo.stop()
-        assert set(result["learners"]) >= {"manager", "agv", "picker"}  # every module was trained
-        write_experiment(checkpoint, experiment.raw)
-        export(checkpoint, tmp / "art")
-    finally:
-        if ours:
-            ray.shutdown()
+    checkpoint = tmp / "checkpoint"
+    results = train_and_save(TINY, ["training.iterations=2", *LAYOUT_FREE], 2, checkpoint)
+    assert set(results[-1]["learners"]) >= {"manager", "agv", "picker"}  # every module was trained
+    export(checkpoint, tmp / "art")
     return {"checkpoint": checkpoint, "art": tmp / "art"}
 
 
@@ -175,24 +159,9 @@ def test_cli_infer_plays_the_larger_layout_and_refuses_a_feature_width_change(tr
 
 def test_a_full_actor_is_still_refused_on_another_layout(tmp_path, capsys):
     """The same run without ``layout_free``: its actors read the layout-sized observation."""
-    import ray
-
     from rllib_ext.cli import main
-    from rllib_ext.training import build_algorithm_config
 
-    experiment = load_experiment(TINY, ["training.iterations=1", "model.action_features=true"])
-    ours = not ray.is_initialized()
-    try:
-        algo = build_algorithm_config(experiment).build_algo()
-        try:
-            algo.train()
-            algo.save_to_path(str(tmp_path / "checkpoint"))
-        finally:
-            algo.stop()
-    finally:
-        if ours:
-            ray.shutdown()
-    write_experiment(tmp_path / "checkpoint", experiment.raw)
+    train_and_save(TINY, ["training.iterations=1", "model.action_features=true"], 1, tmp_path / "checkpoint")
     export(tmp_path / "checkpoint", tmp_path / "art")
     assert not any(
         s["layout_free"] for s in json.loads((tmp_path / "art" / "policy.json").read_text())["modules"].values()
