@@ -243,3 +243,28 @@ def test_committed_layout_free_warehouse_actors_replay_the_thesis_preset(name):
 
 def test_regenerate_referential_message_set_size_table_from_raw_data():
     check_page("scripts/referential_sizes_report.py")
+
+
+def test_no_raw_data_under_docs_results_is_git_ignored():
+    """A raw file written beside a results page is committable: no ``.gitignore`` pattern (``runs/`` once
+    matched every ``docs/results/*/runs``) hides it, so a page is never regenerated from files CI lacks."""
+    if subprocess.run(["git", "rev-parse"], cwd=REPO, capture_output=True).returncode != 0:
+        pytest.skip("not a git checkout")
+    tracked = subprocess.run(
+        ["git", "ls-files", "docs/results"], cwd=REPO, capture_output=True, text=True, check=True
+    ).stdout.split()
+    assert tracked, "no tracked files under docs/results"
+    folders = sorted({str(Path(p).parent) for p in tracked})
+    probes = [f"{d}/{sub}probe.{ext}" for d in folders for sub in ("", "runs/") for ext in ("jsonl", "json", "png")]
+    ignored = subprocess.run(
+        ["git", "check-ignore", "--no-index", *probes], cwd=REPO, capture_output=True, text=True
+    ).stdout.split()
+    assert ignored == [], f"git ignores raw-data paths: {ignored[:5]}"
+    untracked = subprocess.run(
+        ["git", "ls-files", "--others", "--ignored", "--exclude-standard", "docs/results"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.split()
+    assert untracked == [], f"ignored files under docs/results: {untracked[:5]}"
