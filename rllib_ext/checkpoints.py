@@ -111,3 +111,90 @@ def load_module(checkpoint: str | Path, module_id: str | None = None):
         raise ConfigError(f"{module_dir}: cannot load the policy module ({type(err).__name__}: {err})") from None
     module.eval()
     return module
+
+
+def check_init_from(path: str | Path) -> list[str]:
+    """The module ids of the checkpoint that ``training.init_from`` names; ConfigError naming the key if it is
+    not a coopmarl checkpoint with modules."""
+    try:
+        load_experiment(path)
+    except ConfigError as err:
+        raise ConfigError(f"training.init_from: {err}") from None
+    ids = module_ids(path)
+    if not ids:
+        raise ConfigError(f"training.init_from: {path}: no RLModules (missing {Path(path, MODULES_SUBDIR)})")
+    return ids
+
+
+def _module_states(path: str | Path) -> dict[str, dict[str, Any]]:
+    """``{module id: state dict}`` of every RLModule of the checkpoint at ``path``."""
+    states = {}
+    for module_id in check_init_from(path):
+        try:
+            states[module_id] = load_module(path, module_id).state_dict()
+        except ConfigError as err:
+            raise ConfigError(f"training.init_from: {err}") from None
+    return states
+
+
+def copy_matching(target_module: Any, source: dict[str, Any], module_id: str, mismatch: str) -> list[str]:
+    """Load ``source`` (a state dict) into ``target_module`` by parameter name; the names kept fresh.
+
+    A name the source lacks or holds with another shape is a ConfigError (``mismatch == "error"``) or keeps
+    the target's value (``"fresh"``); a source module none of whose parameters fit is always an error.
+    """
+    own = target_module.state_dict()
+    fresh = {
+        name: f"{name} {list(value.shape)} (checkpoint: {list(source[name].shape) if name in source else 'none'})"
+        for name, value in own.items()
+        if name not in source or tuple(source[name].shape) != tuple(value.shape)
+    }
+    if fresh and mismatch == "error":
+        raise ConfigError(
+            f"training.init_from: module {module_id!r}: {len(fresh)} parameter(s) do not fit, first "
+            f"{next(iter(fresh.values()))}; set training.init_from_mismatch: fresh to keep those at this run's "
+            "initial values"
+        )
+    if own and len(fresh) == len(own):
+        raise ConfigError(f"training.init_from: module {module_id!r}: no parameter of the checkpoint fits")
+    target_module.load_state_dict({name: (own[name] if name in fresh else source[name]) for name in own})
+    return list(fresh.values())
+
+
+def modules_of(container: Any) -> dict[str, Any]:
+    """``{module id: RLModule}`` of a Learner's or EnvRunner's module: a MultiRLModule's, or a single RLModule (the
+    AlphaZero Learner's) as ``default_policy``, the id its checkpoint stores it under."""
+    if hasattr(container, "keys"):
+        return {module_id: container[module_id] for module_id in container.keys()}
+    return {"default_policy": container}
+
+
+def init_modules_from(algo: Any) -> None:
+    """Apply ``training.init_from`` to a freshly set-up Algorithm: every Learner's modules, then the EnvRunners."""
+    raw = getattr(algo.config, "coopmarl_experiment", None)
+    if not raw:
+        return
+    training = tr.sections(exp_mod.validate(raw))[2]
+    if training.init_from is None:
+        return
+    source = _module_states(training.init_from)
+
+    def load(learner) -> dict[str, list[str]]:
+        report = {}
+        for module_id, module in modules_of(learner.module).items():
+            if module_id not in source:
+                raise ConfigError(
+                    f"training.init_from: {training.init_from}: no module {module_id!r} (it has {sorted(source)})"
+                )
+            report[module_id] = copy_matching(module, source[module_id], module_id, training.init_from_mismatch)
+        return report
+
+    for result in algo.learner_group.foreach_learner(load):
+        if not result.ok:  # a remote Learner's error comes back as a value
+            raise result.get()
+        report = result.get()
+        for module_id, fresh in report.items():
+            loaded = "all parameters" if not fresh else f"all but {len(fresh)}, kept fresh: {'; '.join(fresh)}"
+            print(f"training.init_from: module {module_id!r} takes {loaded} from {training.init_from}", flush=True)
+    if algo.env_runner_group is not None:
+        algo.env_runner_group.sync_weights(from_worker_or_learner_group=algo.learner_group, inference_only=True)

@@ -34,7 +34,7 @@ from ray.rllib.core.columns import Columns
 from ray.rllib.core.learner.learner import ENTROPY_KEY, POLICY_LOSS_KEY, VF_LOSS_KEY
 from ray.rllib.evaluation.postprocessing import Postprocessing
 
-from rllib_ext.checkpoints import write_experiment
+from rllib_ext.checkpoints import init_modules_from, write_experiment
 from rllib_ext.gradients import FusedFiniteCheckMixin
 from rllib_ext.minibatches import IndexedMinibatchesMixin
 from rllib_ext.smdp import SMDPLearnerMixin
@@ -152,6 +152,10 @@ class CoopmarlParamSpace:
 
     def __init__(self, config=None, env=None, **kwargs):
         super().__init__(config=resolve_trial_config(config), env=env, **kwargs)
+
+    def setup(self, config) -> None:
+        super().setup(config)  # type: ignore[misc]  # the Algorithm class this mixes into
+        init_modules_from(self)  # training.init_from; a trial restoring its own checkpoint overwrites this
 
     @classmethod
     def default_resource_request(cls, config):

@@ -9,6 +9,7 @@ cannot schedule is an error before any trial is queued (no PENDING forever).
 from __future__ import annotations
 
 import contextlib
+import copy
 import hashlib
 import importlib.util
 import itertools
@@ -28,6 +29,7 @@ from envs.registry import EXTRA_ENV_VAR
 from rllib_ext import domains, guards, tuning
 from rllib_ext import experiment as exp_mod
 from rllib_ext import training as tr
+from rllib_ext.checkpoints import check_init_from
 
 
 def grid_points(experiment: exp_mod.Experiment) -> list[dict[str, Any]]:
@@ -38,10 +40,31 @@ def grid_points(experiment: exp_mod.Experiment) -> list[dict[str, Any]]:
     for point in points:
         try:
             # validated and built: a value only the builder rejects fails here, not inside a trial
-            tr.build_algorithm_config(exp_mod.validate(exp_mod.apply_grid(experiment.raw, point)))
+            resolved = exp_mod.validate(exp_mod.apply_grid(experiment.raw, point))
+            tr.build_algorithm_config(resolved)
+            init_from = tr.sections(resolved)[2].init_from
+            if init_from is not None:  # a checkpoint to start from, read before Ray starts
+                check_init_from(init_from)
         except ConfigError as err:
             raise ConfigError(f"tune.grid point {point}: {err}") from None
     return points
+
+
+def absolute_init_from(experiment: exp_mod.Experiment) -> exp_mod.Experiment:
+    """``experiment`` with ``training.init_from`` (and its ``tune.grid`` values) made absolute against the working
+    directory: each trial runs in its own directory."""
+    raw = copy.deepcopy(experiment.raw)
+
+    def absolute(value: Any) -> Any:
+        return str(Path(value).expanduser().resolve()) if isinstance(value, str) else value
+
+    training = raw.get("training")
+    if isinstance(training, dict) and training.get("init_from") is not None:
+        training["init_from"] = absolute(training["init_from"])
+    grid = (raw.get("tune") or {}).get("grid") if isinstance(raw.get("tune"), dict) else None
+    if isinstance(grid, dict) and isinstance(grid.get("training.init_from"), list):
+        grid["training.init_from"] = [absolute(v) for v in grid["training.init_from"]]
+    return experiment if raw == experiment.raw else exp_mod.validate(raw, experiment.path)
 
 
 def check_points_fit(experiment: exp_mod.Experiment, points: list[dict[str, Any]], cpus: float) -> int:
@@ -342,11 +365,14 @@ def run(
     """Run the experiment (one trial, or the sweep of its ``tune`` section when ``sweep``); returns the JSON summary."""
     from ray import tune
 
+    experiment = absolute_init_from(experiment)
     _, _, training = tr.sections(experiment)
     tune_section: tr.TuneSection = experiment.sections.get("tune") or tr.TuneSection()
     points = grid_points(experiment) if sweep else [{}]
     probes = tuning.check_sweep(experiment, sweep)  # search space, scheduler, searcher: before Ray starts
     tr.build_algorithm_config(experiment)  # fails fast on anything RLlib would reject later
+    if not sweep and training.init_from is not None:  # a sweep's points were checked by grid_points
+        check_init_from(training.init_from)
     check_loggers(training)  # a missing tracker package is exit 2 before Ray starts
     check_storage(training.output_dir)  # a file in the way, or no write access
 

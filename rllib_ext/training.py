@@ -199,6 +199,19 @@ class TrainingSection:
     experiment_state_every_s: float = 2.0
     """How often Tune saves the sweep's state (trial statuses) that ``--resume`` reads; a
     driver killed sooner than this after a trial finished would resume that trial."""
+    init_from: Optional[str] = None
+    """A coopmarl checkpoint directory whose RLModule weights start this run (fine-tuning, or a
+    curriculum from a smaller env): before the first iteration every module takes the parameters of
+    the checkpoint's module with the same id, and the EnvRunners get them. The optimizers, the
+    iteration count and a domain's own state (binpack's Ranked-Reward buffer, the referential
+    carousel) start fresh. A trial that restores its own checkpoint (``--resume``, a retry) continues
+    from that one instead. A relative path is read from the working directory of ``coopmarl``.
+    RLlib restores modules by unpickling: start only from checkpoints you trust."""
+    init_from_mismatch: Literal["error", "fresh"] = "error"
+    """What happens to a parameter of this run's module that the checkpoint's module lacks or holds
+    with another shape (a critic over a larger layout's observation): ``error`` (the trial fails
+    naming the module, the parameter and both shapes) or ``fresh`` (that parameter keeps this run's
+    initial value; the trial prints which ones did). A module the checkpoint lacks is always an error."""
     fault_injection_step: Optional[int] = None
     """Testing only: an env of a remote EnvRunner raises once at this step of its life
     (the one-shot is recorded in ``fault_injection_marker``)."""
@@ -282,6 +295,14 @@ class TrainingSection:
                 "fault_injection_marker",
                 self.fault_injection_marker,
                 "must be an absolute path when fault_injection_step is set",
+            )
+        if self.init_from is not None:
+            require(bool(self.init_from.strip()), "init_from", self.init_from, "must name a checkpoint directory")
+            require(
+                "://" not in self.init_from,
+                "init_from",
+                self.init_from,
+                "must be a checkpoint directory on this machine (no URI)",
             )
         require(self.num_env_runners >= 0, "num_env_runners", self.num_env_runners, "must be >= 0")
         require(

@@ -119,7 +119,9 @@ def test_every_training_field_is_covered_by_this_test():
     import dataclasses
 
     covered = {o.split("=")[0].split(".")[1] for o in [*FIELDS, *RUN_FIELDS] if o.startswith("training.")}
-    # read by run.py only (paths, Tune's state period) or only meaningful beside fault_injection_step
+    # read by run.py only (paths, Tune's state period) or only meaningful beside fault_injection_step;
+    # init_from and init_from_mismatch act on the set-up Algorithm: tests/rllib/test_init_from.py, every domain
     elsewhere = {"output_dir", "name", "experiment_state_every_s", "fault_injection_marker"}
+    elsewhere |= {"init_from", "init_from_mismatch"}
     fields = {f.name for f in dataclasses.fields(tr.TrainingSection)}
     assert fields - covered - elsewhere == set()
