@@ -5,6 +5,7 @@ A checkpoint is RLlib's own directory (``Algorithm.save_checkpoint``) plus::
     CHECKPOINT/
       coopmarl_experiment.json             the validated experiment that trained it
       learner_group/learner/rl_module/M/   each RLModule M (RLlib's layout)
+      init_from.json                       a run started with training.init_from: what it loaded
       <domain state>.json                  what a domain's Algorithm holds beyond RLlib's state
                                            (binpack: alphazero_state.json, the Ranked-Reward
                                            buffer; referential: comm_state.json, the carousel)
@@ -24,12 +25,24 @@ from rllib_ext import training as tr  # noqa: F401  (registers the training sect
 
 EXPERIMENT_FILE = "coopmarl_experiment.json"
 MODULES_SUBDIR = Path("learner_group", "learner", "rl_module")
+#: What ``training.init_from`` loaded, written into each checkpoint of the run: the checkpoint it started from
+#: and, per module, the parameters that kept their initial values (``training.init_from_mismatch: fresh``).
+INIT_FROM_FILE = "init_from.json"
 
 
 def write_experiment(checkpoint_dir: str | Path, experiment: dict[str, Any] | None) -> None:
     """Store the experiment beside RLlib's files (``evaluate``, ``export`` and ``replay`` need nothing else)."""
     if experiment:
         Path(checkpoint_dir, EXPERIMENT_FILE).write_text(json.dumps(experiment, indent=2))
+
+
+def write_coopmarl_files(checkpoint_dir: str | Path, algo: Any) -> None:
+    """What a coopmarl Algorithm adds to RLlib's checkpoint: the experiment and, for a run started with
+    ``training.init_from``, what it loaded (:data:`INIT_FROM_FILE`)."""
+    write_experiment(checkpoint_dir, getattr(algo.config, "coopmarl_experiment", None))
+    record = getattr(algo, "coopmarl_init_from", None)
+    if record:
+        Path(checkpoint_dir, INIT_FROM_FILE).write_text(json.dumps(record, indent=1) + "\n")
 
 
 def load_experiment(checkpoint: str | Path) -> exp_mod.Experiment:
@@ -189,12 +202,15 @@ def init_modules_from(algo: Any) -> None:
             report[module_id] = copy_matching(module, source[module_id], module_id, training.init_from_mismatch)
         return report
 
+    report: dict[str, list[str]] = {}
     for result in algo.learner_group.foreach_learner(load):
         if not result.ok:  # a remote Learner's error comes back as a value
             raise result.get()
         report = result.get()
-        for module_id, fresh in report.items():
-            loaded = "all parameters" if not fresh else f"all but {len(fresh)}, kept fresh: {'; '.join(fresh)}"
-            print(f"training.init_from: module {module_id!r} takes {loaded} from {training.init_from}", flush=True)
+    for module_id, fresh in report.items():
+        loaded = "all parameters" if not fresh else f"all but {len(fresh)}, kept fresh: {'; '.join(fresh)}"
+        print(f"training.init_from: module {module_id!r} takes {loaded} from {training.init_from}", flush=True)
+    # written into every checkpoint of the run (a trial's stdout stays in Ray's worker logs)
+    algo.coopmarl_init_from = {"init_from": str(training.init_from), "kept_fresh": report}
     if algo.env_runner_group is not None:
         algo.env_runner_group.sync_weights(from_worker_or_learner_group=algo.learner_group, inference_only=True)

@@ -34,7 +34,7 @@ from ray.rllib.core.columns import Columns
 from ray.rllib.core.learner.learner import ENTROPY_KEY, POLICY_LOSS_KEY, VF_LOSS_KEY
 from ray.rllib.evaluation.postprocessing import Postprocessing
 
-from rllib_ext.checkpoints import init_modules_from, write_experiment
+from rllib_ext.checkpoints import init_modules_from, write_coopmarl_files
 from rllib_ext.gradients import FusedFiniteCheckMixin
 from rllib_ext.minibatches import IndexedMinibatchesMixin
 from rllib_ext.smdp import SMDPLearnerMixin
@@ -171,7 +171,7 @@ class CoopPPO(CoopmarlParamSpace, PPO):
 
     def save_checkpoint(self, checkpoint_dir):
         result = super().save_checkpoint(checkpoint_dir)
-        write_experiment(checkpoint_dir, getattr(self.config, "coopmarl_experiment", None))
+        write_coopmarl_files(checkpoint_dir, self)
         return result
 
 

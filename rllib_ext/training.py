@@ -211,7 +211,8 @@ class TrainingSection:
     """What happens to a parameter of this run's module that the checkpoint's module lacks or holds
     with another shape (a critic over a larger layout's observation): ``error`` (the trial fails
     naming the module, the parameter and both shapes) or ``fresh`` (that parameter keeps this run's
-    initial value; the trial prints which ones did). A module the checkpoint lacks is always an error."""
+    initial value; each checkpoint of the run lists them in its ``init_from.json``). A module
+    the checkpoint lacks is always an error."""
     fault_injection_step: Optional[int] = None
     """Testing only: an env of a remote EnvRunner raises once at this step of its life
     (the one-shot is recorded in ``fault_injection_marker``)."""

@@ -164,7 +164,12 @@ def test_regenerate_warehouse_thesis_fast_table_from_raw_data():
     check_page("benchmarks/warehouse_thesis_table.py", "report", "docs/results/warehouse/thesis_fast")
 
 
-def test_committed_warehouse_actors_reproduce_their_greedy_episodes():
+def test_regenerate_warehouse_curriculum_table_from_raw_data():
+    check_page("benchmarks/warehouse_curriculum.py", "report", "docs/results/warehouse/from_small")
+
+
+@pytest.mark.parametrize("raw", ["thesis_fast", "from_small"])
+def test_committed_warehouse_actors_reproduce_their_greedy_episodes(raw):
     """The thesis-preset HSNAC rows are what the committed actors do: each run's actors, rebuilt from their plain
     tensors without Ray (``coopmarl infer --weights-only``'s code path), replay its first greedy evaluation episode
     with the metrics (and, where recorded, the pickers' order lines per sector) in its raw file."""
@@ -177,7 +182,7 @@ def test_committed_warehouse_actors_reproduce_their_greedy_episodes():
     from envs.warehouse.hierarchy import HierarchyConfig, WarehouseHierarchy
     from rllib_ext.warehouse.deploy import ExportedWarehousePolicy, run_episode
 
-    data = REPO / "docs" / "results" / "warehouse" / "thesis_fast"
+    data = REPO / "docs" / "results" / "warehouse" / raw
     runs = [
         json.loads(p.read_text())
         for p in sorted(data.glob("*.json"))

@@ -52,7 +52,7 @@ from rllib_ext.binpack.env_runner import SelfPlayEnvRunner, binpack_config
 from rllib_ext.binpack.learner import AlphaZeroTorchLearner
 from rllib_ext.binpack.network import PolicyValueModule, section_model_config
 from rllib_ext.binpack.ranked_reward import RankedReward
-from rllib_ext.checkpoints import write_experiment
+from rllib_ext.checkpoints import write_coopmarl_files
 from rllib_ext.learners import CoopmarlParamSpace
 
 ENV_NAME = "coopmarl_binpack"
@@ -161,7 +161,7 @@ class AlphaZero(CoopmarlParamSpace, Algorithm):
     # ------------------------------------------------------------ checkpoints
     def save_checkpoint(self, checkpoint_dir):
         result = super().save_checkpoint(checkpoint_dir)
-        write_experiment(checkpoint_dir, getattr(self.config, "coopmarl_experiment", None))
+        write_coopmarl_files(checkpoint_dir, self)
         rr = self.ranked_reward
         state = {
             "ranked_reward": {"values": rr.values, "size": rr.size, "alpha": rr.alpha, "eviction": rr.eviction},

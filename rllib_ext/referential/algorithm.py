@@ -48,7 +48,7 @@ from envs.common.config import from_mapping
 from envs.referential import metrics as pm
 from envs.referential.carousel import CarouselConfig, partners_at, schedule_phase, switch_episodes
 from envs.referential.core import ReferentialConfig, ReferentialCore, load_split
-from rllib_ext.checkpoints import write_experiment
+from rllib_ext.checkpoints import write_coopmarl_files
 from rllib_ext.learners import CoopmarlParamSpace
 from rllib_ext.referential.biases import entropy_weight
 from rllib_ext.referential.games import speaker_protocol
@@ -243,7 +243,7 @@ class Eccles(CoopmarlParamSpace, Algorithm):
     # -------------------------------------------------------- checkpoints
     def save_checkpoint(self, checkpoint_dir):
         result = super().save_checkpoint(checkpoint_dir)
-        write_experiment(checkpoint_dir, getattr(self.config, "coopmarl_experiment", None))
+        write_coopmarl_files(checkpoint_dir, self)
         state = {
             "updates": self.updates,
             "episodes": self.episodes,

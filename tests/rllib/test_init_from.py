@@ -11,6 +11,7 @@ checkpoint is exit 2 before Ray starts.
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -19,7 +20,7 @@ import pytest
 import torch
 
 from envs.common.config import ConfigError
-from rllib_ext.checkpoints import load_module, module_ids, modules_of
+from rllib_ext.checkpoints import INIT_FROM_FILE, load_module, module_ids, modules_of
 from rllib_ext.experiment import load_experiment
 from rllib_ext.training import build_algorithm_config
 from tests.rllib.inprocess import train_and_save
@@ -132,6 +133,8 @@ def test_the_cli_reads_a_relative_init_from_and_refuses_a_missing_one(tmp_path):
     run = coopmarl("train", str(config), *[a for s in sets for a in ("--set", s)], "--json", cwd=tmp_path)
     assert run.returncode == 0, run.stderr[-3000:]
     final = next((tmp_path / "out" / "ft").glob("*/checkpoint_*"))
+    record = json.loads((final / INIT_FROM_FILE).read_text())  # what it loaded, in each checkpoint of the run
+    assert record == {"init_from": str(checkpoint.resolve()), "kept_fresh": {"shared": []}}
     saved, trained = load_module(checkpoint).state_dict(), load_module(final).state_dict()
     assert saved.keys() == trained.keys()
     assert all(torch.allclose(trained[k], saved[k], rtol=0, atol=1e-9) for k in saved)
