@@ -470,27 +470,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_baseline)
 
     def add_run_command(name: str, help_text: str, func) -> argparse.ArgumentParser:
-        """``train`` and ``tune`` share their arguments; ``tune`` adds ``--resume``."""
+        """``train`` and ``tune`` share their arguments, ``--resume`` included."""
         p = sub.add_parser(name, help=help_text)
         p.add_argument("config", metavar="CONFIG.yaml")
         p.add_argument(
             "--address", default=None, help="Ray cluster to use (auto|HOST:PORT); default: start a local one"
         )
         p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+        p.add_argument(
+            "--resume",
+            metavar="EXPERIMENT_DIR",
+            nargs="?",
+            const="",
+            default=None,
+            help=f"continue an interrupted {'sweep' if name == 'tune' else 'run'}, or train it on to a raised "
+            "training.iterations (default directory: the config's training.output_dir/name)",
+        )
         add_set(p)
         p.set_defaults(func=func)
         return p
 
     add_run_command("train", "one training run (one seed, no sweep), through Ray Tune", cmd_train)
-    p = add_run_command("tune", "a Ray Tune sweep over the config's tune.grid", cmd_tune)
-    p.add_argument(
-        "--resume",
-        metavar="EXPERIMENT_DIR",
-        nargs="?",
-        const="",
-        default=None,
-        help="continue an interrupted sweep (default directory: the config's training.output_dir/name)",
-    )
+    add_run_command("tune", "a Ray Tune sweep over the config's tune.grid", cmd_tune)
 
     p = sub.add_parser("validate", help="check a config as train/tune do before Ray starts (no run, no files)")
     p.add_argument("config", metavar="CONFIG.yaml")

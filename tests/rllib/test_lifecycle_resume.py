@@ -253,3 +253,35 @@ def test_resume_with_more_iterations_trains_a_finished_trial_on_from_its_checkpo
     assert shorter.returncode == 2
     assert f"training.iterations (4 -> 3): trial {trial_dir.name} has already trained 4 iterations" in shorter.stderr
     assert "Traceback" not in shorter.stderr and len(trial_rows(trial_dir)) == 4
+
+
+def test_train_resume_trains_a_single_run_on_from_its_checkpoint(tmp_path):
+    """``coopmarl train --resume --set training.iterations=N`` does for one run what ``tune --resume`` does for a
+    sweep, also for a config whose ``tune`` section ``train`` ignores: the run goes on from its last checkpoint."""
+    raw = {
+        "env": {"name": "maintenance", "config": {"topology": "star"}},
+        "algorithm": {"name": "a2c", "train_batch_size": 200},
+        "model": {"critic": "iac", "actor_hidden": [16, 16], "critic_hidden": [16, 16]},
+        "training": {"iterations": 2, "output_dir": str(tmp_path / "results"), "name": "single"},
+        "tune": {"grid": {"training.seed": [0, 1]}},  # read by tune only: train runs one trial
+    }
+    cfg = tmp_path / "single.yaml"
+    cfg.write_text(yaml.safe_dump(raw))
+
+    def train(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run(
+            [sys.executable, "-m", "rllib_ext", "train", str(cfg), "--json", *args],
+            capture_output=True,
+            text=True,
+            timeout=400,
+        )
+
+    first = train()
+    assert first.returncode == 0, first.stderr[-3000:]
+    (trial_dir,) = (p.parent for p in (tmp_path / "results" / "single").glob("*/params.json"))
+    out = train("--resume", "--set", "training.iterations=3")
+    assert out.returncode == 0, out.stderr[-3000:]
+    rows = trial_rows(trial_dir)
+    assert [r["training_iteration"] for r in rows] == [1, 2, 3]
+    assert [r["iterations_since_restore"] for r in rows] == [1, 2, 1]  # restored, not started over
+    assert len(list((tmp_path / "results" / "single").glob("*/params.json"))) == 1  # still one trial
