@@ -46,8 +46,10 @@ GROUPS = {
 }
 MODES = ("sampled", "greedy")
 EVERY = 20
+#: training budgets (iterations on the thesis preset) at which each group's checkpoint is chosen on validation
+BUDGETS = (100, 200)
 #: training iterations at which the curves are compared (mean of the 5 iterations ending there)
-CURVE_AT = (10, 20, 50, 100)
+CURVE_AT = (10, 20, 50, 100, 150, 200)
 
 
 def group_of(run: str) -> str:
@@ -69,6 +71,18 @@ def cmd_collect(args) -> None:
 
 def _rate(episodes: list[dict]) -> float:
     return float(np.mean([m["picker_pick_rate"] for m in episodes]))
+
+
+def _chosen_up_to(entry: dict, budget: int) -> str:
+    """The iteration (a key of ``entry["checkpoints"]``) with the highest validation rate among those <= ``budget``."""
+    its = [it for it in entry["checkpoints"] if int(it) <= budget]
+    return max(its, key=lambda it: _rate(entry["checkpoints"][it]["sampled"]))
+
+
+def _record(by_name: dict, run: str, iteration: str) -> dict:
+    if f"{run}_it{iteration}" not in by_name:
+        raise SystemExit(f"{run}@{iteration} has no test record: collect it")
+    return by_name[f"{run}_it{iteration}"]
 
 
 def _windowed(curve: dict, at: int, width: int = 5) -> float:
@@ -130,14 +144,18 @@ def tables(data: dict) -> str:
         "row and for issue 20's. Per run: picker pick rate (order lines per picker-hour), mean ± 95 % CI over the "
         "episodes. Raw data: `warehouse/from_small/`.",
         "",
-        "| run | seed | iteration | chosen on validation | sampled | greedy | sampled: orders completed | "
+        "| run | seed | iteration | chosen on validation among iterations | sampled | greedy | sampled: orders completed | "
         "sampled: picker distance (m) | training wall-clock (s) |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in runs:
         cells = [f"{_rate(r[m]):.2f} ± {ci95([e['picker_pick_rate'] for e in r[m]]):.2f}" for m in MODES]
         done, walk = (float(np.mean([e[k] for e in r["sampled"]])) for k in ("completed", "picker_distance_m"))
-        mark = "yes" if chosen.get(r["run"].rsplit("_it", 1)[0]) == str(r["checkpoint_iteration"]) else ""
+        entry = validation["runs"][r["run"].rsplit("_it", 1)[0]]
+        trained = max(int(it) for it in entry["checkpoints"])
+        mark = ", ".join(
+            f"<= {b}" for b in BUDGETS if b <= trained and _chosen_up_to(entry, b) == str(r["checkpoint_iteration"])
+        )
         lines.append(
             f"| {GROUPS[group_of(r['run'])][1]} | {r['training_seed']} | {r['checkpoint_iteration']} | {mark} | "
             f"{' | '.join(cells)} | {done:.2f} | {walk:.0f} | {r['training_wall_s']:.0f} |"
@@ -156,14 +174,24 @@ def tables(data: dict) -> str:
         lines.append(_seed_row(label, rates, pdm, fm, "0, 0, 0"))
     for group, (_, name) in GROUPS.items():
         mine = [r for r in runs if group_of(r["run"]) == group]
-        picks = [by_name[f"{run}_it{it}"] for run, it in chosen.items() if group_of(run) == group]
-        last_it = max((r["checkpoint_iteration"] for r in mine), default=0)
-        last = [r for r in mine if r["checkpoint_iteration"] == last_it]
-        for label, group_runs in (("checkpoint chosen on validation", picks), (f"iteration {last_it}", last)):
-            group_runs = sorted(group_runs, key=lambda r: r["training_seed"])
-            for mode in MODES:
-                its = ", ".join(str(r["checkpoint_iteration"]) for r in group_runs)
-                lines.append(_seed_row(f"{name}, {label}, {mode}", [_rate(r[mode]) for r in group_runs], pdm, fm, its))
+        trained = max(
+            int(it) for run, e in validation["runs"].items() if group_of(run) == group for it in e["checkpoints"]
+        )
+        for budget in [b for b in BUDGETS if b <= trained]:
+            picks = [
+                _record(by_name, run, _chosen_up_to(entry, budget))
+                for run, entry in validation["runs"].items()
+                if group_of(run) == group
+            ]
+            last = [r for r in mine if r["checkpoint_iteration"] == budget]
+            rows = [(f"checkpoint chosen on validation among iterations <= {budget}", picks)]
+            rows.append((f"iteration {budget}", last))
+            for label, group_runs in rows:
+                group_runs = sorted(group_runs, key=lambda r: r["training_seed"])
+                for mode in MODES:
+                    its = ", ".join(str(r["checkpoint_iteration"]) for r in group_runs)
+                    rates = [_rate(r[mode]) for r in group_runs]
+                    lines.append(_seed_row(f"{name}, {label}, {mode}", rates, pdm, fm, its))
     for mode in MODES:
         rates = [_rate(r[mode]) for r in data["thesis_chosen"]]
         its = ", ".join(str(table._iteration(r)) for r in data["thesis_chosen"])
@@ -184,6 +212,9 @@ def tables(data: dict) -> str:
         cells = []
         for at in CURVE_AT:
             values = [_windowed(by_seed[s], at) for s in sorted(by_seed)]
+            if not np.isfinite(values).any():  # not trained that far
+                cells.append("–")
+                continue
             cells.append(f"{np.nanmean(values):.1f} ({', '.join(f'{v:.1f}' for v in values)})")
         lines.append(f"| {names[group]} | " + " | ".join(cells) + " |")
     lines += [

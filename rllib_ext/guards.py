@@ -33,7 +33,7 @@ def check_new_experiment_dir(exp_dir: Path, name: str) -> None:
     if exp_dir.exists() and any(p.name != LOCK_FILE for p in exp_dir.iterdir()):
         raise ConfigError(
             f"training.name: {name!r} already holds an experiment ({exp_dir}); choose another "
-            f"training.name, remove that directory, or continue it with coopmarl tune --resume"
+            f"training.name, remove that directory, or continue it with --resume (coopmarl train or tune)"
         )
 
 

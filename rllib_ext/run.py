@@ -406,7 +406,7 @@ def run(
                 # the next --resume compares against the new count
                 write_experiment_yaml(str(path.parent), path.parent, path.name, experiment.raw)
             for line in lines + guards.finish_trials_at_their_stop(path):
-                print(f"coopmarl tune --resume: {line}", file=sys.stderr)
+                print(f"coopmarl {'tune' if sweep else 'train'} --resume: {line}", file=sys.stderr)
         else:  # remote: the lock is this machine's only (guards.lock_experiment needs a local directory)
             name = path.rstrip("/").rpartition("/")[2]
             lock = guards.lock_experiment(remote_lock_dir(path.rstrip("/").rpartition("/")[0], name))
@@ -498,7 +498,7 @@ def check_new_remote_experiment(storage: str, name: str) -> None:
     if used:
         raise ConfigError(
             f"training.name: {name!r} already holds an experiment ({storage}/{name}); choose another "
-            f"training.name, or continue it with coopmarl tune --resume"
+            f"training.name, or continue it with --resume (coopmarl train or tune)"
         )
 
 
