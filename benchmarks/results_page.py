@@ -15,8 +15,11 @@ from pathlib import Path
 
 def rewrite_between(doc: Path, begin: str, end: str, body: str, check: bool, hint: str) -> int:
     """Put ``body`` between ``begin`` and ``end`` in ``doc``; with ``check``, only compare (exit status 1 and
-    ``hint`` on stderr when the page disagrees). Returns the exit status."""
+    ``hint`` on stderr when the page disagrees). Returns the exit status; SystemExit when ``doc`` lacks either
+    marker (the body would otherwise land at the end of the page)."""
     text = doc.read_text()
+    if begin not in text or end not in text:
+        raise SystemExit(f"{doc}: no {begin} ... {end} block")
     head, _, rest = text.partition(begin)
     _, _, tail = rest.partition(end)
     new = f"{head}{begin}\n{body}{end}{tail}"

@@ -32,7 +32,7 @@ import numpy as np
 import warehouse_thesis_table as table  # benchmarks/ is on sys.path when run as a script
 from results_page import rewrite_between
 from warehouse_table import ci95
-from warehouse_transfer import _seed_row
+from warehouse_transfer import _rate, _seed_row
 
 REPO = Path(__file__).resolve().parents[1]
 PAGE = REPO / "docs" / "results" / "warehouse_transfer.md"
@@ -67,10 +67,6 @@ def cmd_collect(args) -> None:
     table.cmd_collect(
         argparse.Namespace(runs=args.runs, episodes=args.episodes, seed=args.seed, modes=list(MODES), out=args.out)
     )
-
-
-def _rate(episodes: list[dict]) -> float:
-    return float(np.mean([m["picker_pick_rate"] for m in episodes]))
 
 
 def _chosen_up_to(entry: dict, budget: int) -> str:
@@ -133,11 +129,8 @@ def _curves(data: dict) -> dict[str, dict[int, dict]]:
 def tables(data: dict) -> str:
     runs, base, validation = data["runs"], data["base"], data["validation"]
     pdm, fm = _rate(base["pdm"]), _rate(base["fm"])
-    chosen = table.chosen_on_validation(validation)
-    by_name = {r["run"]: r for r in runs}
-    missing = [f"{run}@{it}" for run, it in chosen.items() if f"{run}_it{it}" not in by_name]
-    if missing:
-        raise SystemExit(f"no test record of the checkpoints chosen on validation: collect {' '.join(missing)}")
+    chosen = table.chosen_on_validation(validation)  # among every checkpoint: the bold cells below
+    by_name = {r["run"]: r for r in runs}  # a budget's choice without a test record: _record names it
     n = len(base["pdm"])
     lines = [
         f"Test episodes: `episode_seeds({base['evaluation_seed']}, {n})` of the thesis preset, the same for every "
@@ -280,8 +273,6 @@ def save_figure(raw: Path, data: dict) -> Path:
 
 def cmd_report(args) -> int:
     raw = Path(args.raw)
-    if BEGIN not in PAGE.read_text() or END not in PAGE.read_text():
-        raise SystemExit(f"{PAGE}: no {BEGIN} ... {END} block")
     data = _load(raw)
     rc = rewrite_between(
         PAGE, BEGIN, END, tables(data), args.check, f"run benchmarks/warehouse_curriculum.py report {raw}"

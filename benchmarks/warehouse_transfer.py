@@ -320,8 +320,6 @@ def markers(raw: Path) -> tuple[str, str]:
 def cmd_report(args) -> int:
     raw = Path(args.raw)
     begin, end = markers(raw)
-    if begin not in PAGE.read_text() or end not in PAGE.read_text():
-        raise SystemExit(f"{PAGE}: no {begin} ... {end} block")
     base, runs, validations = _load(raw)
     body = tables(base, runs, validations, _thesis_trained(), raw.name)
     rc = rewrite_between(PAGE, begin, end, body, args.check, f"run benchmarks/warehouse_transfer.py report {raw}")

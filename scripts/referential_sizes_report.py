@@ -117,8 +117,6 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true", help="exit 1 when the page disagrees with the runs")
     args = parser.parse_args()
-    if BEGIN not in PAGE.read_text() or END not in PAGE.read_text():
-        raise SystemExit(f"{PAGE}: no {BEGIN} ... {END} block")
     runs = load_runs()
     rc = rewrite_between(PAGE, BEGIN, END, table(runs), args.check, "run scripts/referential_sizes_report.py")
     if not args.check:
