@@ -15,7 +15,8 @@ import yaml
 
 pytestmark = pytest.mark.slow
 
-ITERATIONS = 10  # long enough that an idle machine does not finish a trial inside the kill window
+ITERATIONS = 20  # long enough that an idle machine does not finish a trial inside the kill window (10, about
+# 0.42 s each here, did: the window needs the 2 s state period plus 2.5 s of the next trial)
 
 
 def tune(cfg: Path, *args: str) -> subprocess.CompletedProcess:
