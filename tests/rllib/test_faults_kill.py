@@ -167,7 +167,7 @@ def test_driver_sigkilled_at_a_random_point_resumes_every_trial_without_rerunnin
 def test_a_killed_env_runner_actor_is_replaced_and_the_trial_completes(tmp_path):
     # the kill must leave iterations to run: RLlib notices a dead EnvRunner (and counts its restart) at the
     # next sample, so a kill during the last iteration's update would end the trial with no restart seen
-    iterations, batch = 8, 200
+    iterations, batch = 12, 200
     raw = {
         "env": {"name": "maintenance", "config": {"topology": "star"}},
         "algorithm": {"name": "a2c", "train_batch_size": batch},
@@ -187,7 +187,14 @@ def test_a_killed_env_runner_actor_is_replaced_and_the_trial_completes(tmp_path)
     driver = start("train", cfg, "--json", log=log)
     exp_dir = tmp_path / "results" / "runner"
     try:
-        kill_after = random.randint(1, iterations - 5)
+        # the actor is found first (it exists before the first iteration), so nothing slow lies between
+        # seeing iteration `kill_after` reported and the kill: on 2 busy cores the process scan took long
+        # enough for the trial to reach its last iterations
+        runners = wait_for(
+            lambda: session_processes(driver.pid, "ray::MultiAgentEnvRunner"), 240, driver, log, "the EnvRunner actor"
+        )
+        assert len(runners) == 1
+        kill_after = random.randint(1, iterations - 8)
         wait_for(
             lambda: any(len(trial_rows(p.parent)) >= kill_after for p in exp_dir.glob("*/params.json")),
             240,
@@ -195,10 +202,6 @@ def test_a_killed_env_runner_actor_is_replaced_and_the_trial_completes(tmp_path)
             log,
             f"iteration {kill_after}",
         )
-        runners = wait_for(
-            lambda: session_processes(driver.pid, "ray::MultiAgentEnvRunner"), 60, driver, log, "the EnvRunner actor"
-        )
-        assert len(runners) == 1
         reported = max(len(trial_rows(p.parent)) for p in exp_dir.glob("*/params.json"))
         os.kill(runners[0], signal.SIGKILL)  # the actor's process dies without warning, mid-trial
         assert reported <= iterations - 2, f"killed after iteration {reported} of {iterations}: too late to test"

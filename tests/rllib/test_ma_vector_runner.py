@@ -107,6 +107,17 @@ def test_greedy_chunks_match_the_stock_runner_across_cuts_and_episode_ends(pair)
     assert finished >= 2 and pending_at_cut >= 1
 
 
+def _agents_in_one_order(episodes):
+    """The episodes with each one's agents in sorted order. The learner connector walks
+    ``episode.agent_ids``, a set built from ``agent_episodes``, so a module's rows come out in an order
+    that depends on the dict's insertion order (the stock runner adds agents as they first step) and on
+    the string hashes: under some ``PYTHONHASHSEED`` values the two runners' identical rows differ in
+    order. Training runs fix the hash seed (``run.py``); a pytest process does not."""
+    for episode in episodes:
+        episode.agent_episodes = dict(sorted(episode.agent_episodes.items()))
+    return episodes
+
+
 def test_the_learner_connector_builds_the_same_batch(pair):
     stock, vector = pair
     rs, rv = stock.env_runner_group.local_env_runner, vector.env_runner_group.local_env_runner
@@ -118,7 +129,7 @@ def test_the_learner_connector_builds_the_same_batch(pair):
         batch = learner._learner_connector(
             rl_module=learner.module,
             batch={},
-            episodes=copy.deepcopy(episodes),
+            episodes=_agents_in_one_order(copy.deepcopy(episodes)),
             shared_data={},
             metrics=None,
         )
