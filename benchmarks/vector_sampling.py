@@ -1,6 +1,7 @@
 """Maintenance training throughput by sampler, side by side in one process (issue 16).
 
-Rows (all convMAAC A2C on the 9-asset star unless said, the same batch and
+Rows (all convMAAC A2C on the 9-asset star unless said (``--critic`` picks the per_agent and vector
+rows' critic: ``iac`` runs IAC on both paths), the same batch and
 the same per-agent minibatch, one after the other in this process):
 
 * ``per_agent``: our per-agent path through RLlib's stock MultiAgentEnvRunner
@@ -40,7 +41,7 @@ from rllib_ext.maintenance.modules import JointMaintenanceActorCritic
 N_ASSETS = 9
 
 
-def experiment(batch: int, num_envs: int, sampler: str, view: str, minibatch_agent_steps: int):
+def experiment(batch: int, num_envs: int, sampler: str, view: str, minibatch_agent_steps: int, critic="convmaac"):
     raw = {
         "env": {"name": "maintenance", "config": {"topology": "star"}},
         "algorithm": {
@@ -50,7 +51,7 @@ def experiment(batch: int, num_envs: int, sampler: str, view: str, minibatch_age
             "critic_lr": 3e-3,
             "minibatch_size": minibatch_agent_steps if view == "per_agent" else -(-minibatch_agent_steps // N_ASSETS),
         },
-        "model": {"critic": "convmaac"},
+        "model": {"critic": critic},
         "training": {"num_envs_per_env_runner": num_envs, "agent_view": view, "sampler": sampler},
     }
     return validate(raw)
@@ -174,15 +175,25 @@ def main() -> int:
     parser.add_argument("--num-envs", type=int, default=16, help="copies per EnvRunner (vector, plain torch)")
     parser.add_argument("--minibatch", type=int, default=400, help="agent steps per gradient step")
     parser.add_argument("--rows", nargs="*", default=["per_agent", "stock_ppo", "joint_rllib", "vector", "plain_torch"])
+    parser.add_argument(
+        "--critic", default="convmaac", choices=["convmaac", "maac", "iac"], help="per_agent, vector rows"
+    )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
+    fixed = [r for r in args.rows if r in ("stock_ppo", "joint_rllib", "plain_torch")]
+    if args.critic == "iac" and set(fixed) - {"stock_ppo"}:
+        raise SystemExit(
+            f"--critic iac: rows {fixed} train a centralised critic; use --rows per_agent stock_ppo vector"
+        )
     import ray
 
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     rates: dict[str, float] = {}
     for row in args.rows:
         if row == "per_agent":
-            config = tr.build_algorithm_config(experiment(args.batch, 4, "rllib", "per_agent", args.minibatch))
+            config = tr.build_algorithm_config(
+                experiment(args.batch, 4, "rllib", "per_agent", args.minibatch, args.critic)
+            )
             rates[row] = measure_rllib(config, args.iterations)
         elif row == "stock_ppo":
             rates[row] = measure_rllib(stock_ppo_config(args.batch, 4), args.iterations)
@@ -191,7 +202,7 @@ def main() -> int:
             rates[row] = measure_rllib(config, args.iterations)
         elif row == "vector":
             config = tr.build_algorithm_config(
-                experiment(args.batch, args.num_envs, "vector", "per_agent", args.minibatch)
+                experiment(args.batch, args.num_envs, "vector", "per_agent", args.minibatch, args.critic)
             )
             rates[row] = measure_rllib(config, args.iterations)
         elif row == "plain_torch":

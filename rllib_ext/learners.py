@@ -109,13 +109,20 @@ class A2CTorchLearner(
         else:
             mean = torch.mean
         dist = module.get_train_action_dist_cls().from_logits(fwd_out[Columns.ACTION_DIST_INPUTS])
-        logp = dist.logp(batch[Columns.ACTIONS])
         advantages = batch[Postprocessing.ADVANTAGES]
         entropy = dist.entropy()
         values = module.compute_values(batch, embeddings=fwd_out.get(Columns.EMBEDDINGS))
         vf_loss = torch.pow(values - batch[Postprocessing.VALUE_TARGETS], 2.0)
+        if advantages.dim() > entropy.dim():
+            # per-agent values on joint samples ([B, N], learner_config_dict["per_agent_values"]): each
+            # agent's log-probability meets its own advantage; the sum over agents is what the per-agent
+            # view adds up over its rows (per_agent_mean divides it by N below)
+            pg = (-dist.agent_logp(batch[Columns.ACTIONS]) * advantages).sum(-1)
+            vf_loss = vf_loss.mean(-1)
+        else:
+            pg = -dist.logp(batch[Columns.ACTIONS]) * advantages
         entropy_coeff = self.entropy_coeff_schedulers_per_module[module_id].get_current_value()
-        policy_loss = mean(-logp * advantages)
+        policy_loss = mean(pg)
         mean_vf = mean(vf_loss)
         mean_entropy = mean(entropy)
         per_agent = config.learner_config_dict.get("per_agent_mean")

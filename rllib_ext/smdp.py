@@ -50,15 +50,22 @@ def smdp_value_targets(
     Same conventions as RLlib's ``compute_value_targets`` (terminated: no
     bootstrap; truncated: bootstrap but no propagation across the boundary);
     with ``discounts`` all equal to ``gamma`` it returns exactly its result.
+    ``values`` may carry trailing axes (``[T, N]``: one value per agent of a
+    joint sample); the other arrays are ``[T]`` and apply to every agent.
     """
     values = np.asarray(values, dtype=np.float64)
-    non_terminal = 1.0 - np.asarray(terminateds, dtype=np.float64)
-    propagate = non_terminal * (1.0 - np.asarray(truncateds, dtype=np.float64))
-    discounts = np.asarray(discounts, dtype=np.float64)
-    next_values = np.append(values[1:], 0.0)
-    delta = np.asarray(rewards, dtype=np.float64) + discounts * non_terminal * next_values - values
+    tail = (1,) * (values.ndim - 1)
+
+    def per_step(x):
+        return np.asarray(x, dtype=np.float64).reshape(-1, *tail)
+
+    non_terminal = 1.0 - per_step(terminateds)
+    propagate = non_terminal * (1.0 - per_step(truncateds))
+    discounts = per_step(discounts)
+    next_values = np.concatenate([values[1:], np.zeros_like(values[:1])])
+    delta = per_step(rewards) + discounts * non_terminal * next_values - values
     advantages = np.zeros_like(delta)
-    running = 0.0
+    running = np.zeros_like(values[0])
     for t in range(delta.shape[0] - 1, -1, -1):
         running = delta[t] + discounts[t] * lambda_ * propagate[t] * running
         advantages[t] = running
@@ -99,7 +106,7 @@ class SMDPAdvantageEstimation(GeneralAdvantageEstimation):
                 continue
             module = rl_module[module_id]
             if module.is_stateful():
-                raise ValueError(f"module {module_id!r}: SMDP advantages do not support stateful modules")
+                raise ValueError(f"module {module_id!r}: SMDP / per-agent advantages do not support stateful modules")
             device = preds.device
             values = convert_to_numpy(preds)
             mb = batch[module_id]
@@ -141,13 +148,16 @@ class SMDPAdvantageEstimation(GeneralAdvantageEstimation):
 
 class SMDPLearnerMixin:
     """Swaps the learner pipeline's GAE piece for :class:`SMDPAdvantageEstimation` when
-    ``learner_config_dict["smdp_discount"]`` is set."""
+    ``learner_config_dict["smdp_discount"]`` is set, or ``["per_agent_values"]``: a module whose
+    ``compute_values`` gives one value per agent of a joint sample (``[B, N]``), which RLlib's GAE
+    flattens into one sequence (with no ``elapsed`` entry the discount is ``gamma``: plain GAE per agent)."""
 
     def build(self) -> None:
         super().build()
-        if not self.config.learner_config_dict.get("smdp_discount"):
+        wanted = [k for k in ("smdp_discount", "per_agent_values") if self.config.learner_config_dict.get(k)]
+        if not wanted:
             return
         if self._learner_connector is None or not self.config.add_default_connectors_to_learner_pipeline:
-            raise ValueError("smdp_discount: needs RLlib's default learner connectors (the GAE piece to replace)")
+            raise ValueError(f"{wanted[0]}: needs RLlib's default learner connectors (the GAE piece to replace)")
         self._learner_connector.remove("GeneralAdvantageEstimation")
         self._learner_connector.append(SMDPAdvantageEstimation(gamma=self.config.gamma, lambda_=self.config.lambda_))

@@ -125,9 +125,11 @@ def tables() -> str:
     for path in sorted(DATA.glob("throughput_run*.json")):
         d = json.loads(path.read_text())
         a = d["args"]
+        critic = a.get("critic", "convmaac")  # runs before --critic existed are convMAAC
+        extra = f" --critic {critic} --rows {' '.join(a['rows'])}" if critic != "convmaac" else ""
         out += [
             f"**{path.name}** (`benchmarks/vector_sampling.py --iterations {a['iterations']} --batch {a['batch']} "
-            f"--num-envs {a['num_envs']} --minibatch {a['minibatch']}`)",
+            f"--num-envs {a['num_envs']} --minibatch {a['minibatch']}{extra}`)",
             "",
             "| path | env steps sampled and trained / s |",
             "|---|---|",

@@ -115,8 +115,12 @@ def build_config(experiment: exp_mod.Experiment):
     view_key = "training.agent_view: 'joint'" if joint else "training.sampler: 'vector'"
     if experiment.env.config.family is not None:
         check_family(model, training, experiment.env.config.family)
-    if (joint or vector) and model.critic == "iac":
+    if joint and model.critic == "iac":
+        # one joint action, one value: IAC's per-asset values fit per-agent semantics only
         raise ConfigError(f"{view_key} needs a centralised critic (model.critic maac|convmaac), not iac")
+    if vector and model.critic == "iac" and (model.use_lstm or model.critic_lstm):
+        key = "model.use_lstm" if model.use_lstm else "model.critic_lstm"
+        raise ConfigError(f"{key}: not supported with model.critic: 'iac' on training.sampler: 'vector' yet")
     if joint and model.use_lstm:
         raise ConfigError(
             "training.agent_view: 'joint' does not support model.use_lstm yet (use training.sampler: vector)"
@@ -165,7 +169,10 @@ def build_config(experiment: exp_mod.Experiment):
     apply_algorithm_section(config, algo, minibatch_size=minibatch)
     if vector and not joint:
         # per-agent semantics on joint samples: the A2C loss averages over assets, as the per-agent view does
-        config.learners(learner_config_dict={**config.learner_config_dict, "per_agent_mean": env_config.num_assets})
+        extra: dict[str, object] = {"per_agent_mean": env_config.num_assets}
+        if model.critic == "iac":
+            extra["per_agent_values"] = True  # [B, N] values: GAE per asset (rllib_ext.smdp)
+        config.learners(learner_config_dict={**config.learner_config_dict, **extra})
     if not (joint or vector):
         config.multi_agent(policies={SHARED_MODULE}, policy_mapping_fn=shared_policy)
     # A single RLModuleSpec (not a MultiRLModuleSpec) so that RLlib builds the

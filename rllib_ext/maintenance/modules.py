@@ -402,7 +402,11 @@ class IndependentCategoricals:
         raise NotImplementedError("IndependentCategoricals has no reparameterised sample")
 
     def logp(self, value: torch.Tensor, **kwargs) -> torch.Tensor:
-        return self.dist.log_prob(value.long()).sum(-1)
+        return self.agent_logp(value).sum(-1)
+
+    def agent_logp(self, value: torch.Tensor) -> torch.Tensor:
+        """Each asset's log-probability ``[..., N]`` (the IAC loss weighs each by its own advantage)."""
+        return self.dist.log_prob(value.long())
 
     def entropy(self) -> torch.Tensor:
         return self.dist.entropy().sum(-1)
@@ -439,8 +443,8 @@ class JointMaintenanceActorCritic(MaintenanceActorCritic):
 
     def setup(self) -> None:
         model = read_model_config(self.model_config).model
-        if model.critic == "iac":
-            raise ValueError("model.critic: 'iac' has per-agent values; use training.agent_view: per_agent")
+        if model.critic == "iac" and (model.use_lstm or model.critic_lstm):
+            raise ValueError("model.critic: 'iac' on joint samples: no LSTM yet")
         if model.use_lstm and model.actor == "graph":
             raise ValueError("model.use_lstm: not supported with model.actor: 'graph' yet")
         super().setup()
@@ -477,6 +481,7 @@ class JointMaintenanceActorCritic(MaintenanceActorCritic):
         return {Columns.ACTION_DIST_INPUTS: self.pi(y), Columns.STATE_OUT: state_out}
 
     def compute_values(self, batch: dict[str, Any], embeddings: Any = None) -> torch.Tensor:
+        """The state's value ``[B]``; with ``model.critic: iac`` each asset's own, ``[B, N]`` (its row only)."""
         obs = batch[Columns.OBS]
         if isinstance(obs, dict):
             return super().compute_values(batch, embeddings)

@@ -92,7 +92,7 @@ def test_vector_sampler_per_agent_semantics_reach_the_learner_config():
 @pytest.mark.parametrize(
     "override, key",
     [
-        (["model.critic=iac"], "training.sampler: 'vector' needs a centralised critic"),
+        (["model.critic=iac", "training.agent_view=joint"], "training.agent_view: 'joint' needs a centralised critic"),
         (["algorithm.name=ppo"], "training.sampler: 'vector' with per-agent semantics trains algorithm.name: a2c"),
         (
             ["training.fault_injection_step=3", "training.fault_injection_marker=/tmp/x"],

@@ -1,0 +1,167 @@
+"""IAC on ``training.sampler: vector``: each asset's own value on the joint samples, and the update of
+the per-agent view.
+
+The per-agent view trains IAC on one row per asset and step; the vector sampler holds a network step in
+one joint sample ``[N, F]``. There the critic gives ``[B, N]`` values, GAE runs per asset
+(``learner_config_dict["per_agent_values"]``), and the A2C loss weighs each asset's log-probability by
+its own advantage. For the same weights and the same episode both give the same loss.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from ray.rllib.core.columns import Columns
+from ray.rllib.evaluation.postprocessing import Postprocessing
+from ray.rllib.utils.postprocessing.value_predictions import compute_value_targets
+
+from envs.common.config import ConfigError
+from rllib_ext import training as tr
+from rllib_ext.experiment import load_experiment
+from rllib_ext.smdp import smdp_value_targets
+
+REPO = Path(__file__).resolve().parents[2]
+QUICKSTART = REPO / "tune_configs/maintenance/quickstart.yaml"
+IAC = ["model.critic=iac", "training.seed=4", "env.config.topology=star"]
+
+
+def test_per_agent_gae_is_rllibs_gae_on_each_agents_column():
+    rng = np.random.default_rng(3)
+    t, n, gamma, lam = 60, 5, 0.97, 0.9
+    values = rng.normal(size=(t, n))
+    rewards = rng.normal(size=t)
+    terminateds = np.zeros(t)
+    truncateds = np.zeros(t)
+    terminateds[24] = 1.0  # an episode ends
+    truncateds[[41, 59]] = 1.0  # chunk boundaries: bootstrap, no propagation
+    got = smdp_value_targets(values, rewards, terminateds, truncateds, np.full(t, gamma), lam)
+    assert got.shape == (t, n)
+    for i in range(n):
+        want = compute_value_targets(values[:, i], rewards, terminateds, truncateds, gamma, lam)
+        np.testing.assert_allclose(got[:, i], want, rtol=1e-5, atol=1e-5)
+    # and the columns are not one another's: each follows its own values
+    assert not np.allclose(got[:, 0], got[:, 1])
+
+
+def _algo(overrides):
+    experiment = load_experiment(QUICKSTART, [*IAC, "training.num_envs_per_env_runner=1", *overrides])
+    return tr.build_algorithm_config(experiment).build_algo()
+
+
+def _loss(algo, episodes):
+    """The learner's A2C loss on ``episodes`` (the learner connector's batch, one forward pass)."""
+    learner = algo.learner_group._learner
+    batch = learner._learner_connector(
+        rl_module=learner.module, batch={}, episodes=episodes, shared_data={}, metrics=None
+    )
+    (module_id,) = batch
+    module = learner.module[module_id]
+    with torch.no_grad():
+        fwd = module.forward_train(batch[module_id])
+        total = learner.compute_loss_for_module(
+            module_id=module_id, config=learner.config, batch=batch[module_id], fwd_out=fwd
+        )
+    return float(total), batch[module_id], module
+
+
+def test_vector_iac_values_are_each_assets_own_and_its_loss_is_the_per_agent_views():
+    stock, vector = _algo([]), _algo(["training.sampler=vector"])
+    try:
+        assert vector.config.learner_config_dict["per_agent_values"] is True
+        # the same weights (the per-agent module's parameter names are the joint module's)
+        state = stock.learner_group._learner.module["shared"].get_state()
+        vector.learner_group._learner.module["default_policy"].set_state(state)
+        vector.env_runner_group.local_env_runner.module.set_state(
+            stock.env_runner_group.local_env_runner.module["shared"].get_state()
+        )
+        # the first 60 steps of a 100-step episode, greedy: the same chunk (same seed, same actor), cut
+        # mid-episode, so both bootstrap from the cut's observation
+        runners = stock.env_runner_group.local_env_runner, vector.env_runner_group.local_env_runner
+        a, b = (r.sample(num_timesteps=60, explore=False, force_reset=True) for r in runners)
+        assert [e.is_done for e in a] == [False] and [e.is_done for e in b] == [False]
+        joint_actions = np.asarray(b[0].get_actions())
+        for i in range(9):
+            np.testing.assert_array_equal(a[0].agent_episodes[f"asset_{i}"].get_actions(), joint_actions[:, i])
+
+        loss_b, batch, module = _loss(vector, b)
+        # the per-agent view's batch: each asset's 60 steps and its bootstrap slot, one block per asset in
+        # the order the learner connector walks the agents (a set: asset ids say which block is which)
+        learner = stock.learner_group._learner
+        per_agent = learner._learner_connector(
+            rl_module=learner.module, batch={}, episodes=a, shared_data={}, metrics=None
+        )["shared"]
+        order = [int(aid.split("_")[1]) for aid in a[0].agent_ids]
+        targets_a = per_agent[Postprocessing.VALUE_TARGETS].numpy().reshape(9, 61)
+        targets_b = batch[Postprocessing.VALUE_TARGETS].numpy()
+        for block, asset in enumerate(order):
+            # every step's value target is the per-agent view's for that asset (the bootstrap slot is not
+            # a step: RLlib's GAE runs over the concatenated blocks, so there it reads the next block)
+            np.testing.assert_allclose(targets_b[:60, asset], targets_a[block, :60], rtol=1e-5, atol=1e-5)
+        # the same advantages in, the same loss out: the joint loss (each asset's log-probability times its
+        # own advantage, summed and divided by N; the value loss averaged over assets) is the per-agent mean
+        rows = lambda x: torch.as_tensor(np.asarray(x)[:, order].T.reshape(-1).copy())  # noqa: E731
+        per_agent[Postprocessing.ADVANTAGES] = rows(batch[Postprocessing.ADVANTAGES])
+        per_agent[Postprocessing.VALUE_TARGETS] = rows(targets_b)
+        with torch.no_grad():
+            fwd = learner.module["shared"].forward_train(per_agent)
+            loss_a = learner.compute_loss_for_module(
+                module_id="shared", config=learner.config, batch=per_agent, fwd_out=fwd
+            )
+        np.testing.assert_allclose(loss_b, float(loss_a), rtol=1e-5)
+
+        # at the time limit the two part (docs/results/vector_sampling.md): RLlib's multi-agent episode
+        # declares itself terminated once every agent is done, truncated or not, so the per-agent view
+        # does not bootstrap there; the joint sample is truncated and does
+        end_a, end_b = (r.sample(num_timesteps=40, explore=False) for r in runners)
+        assert end_a[0].is_terminated and not end_b[0].is_terminated and end_b[0].is_truncated
+
+        # per-asset values and GAE: [B, N], each column RLlib's GAE on that asset's values
+        obs = batch[Columns.OBS]
+        with torch.no_grad():
+            values = module.compute_values(batch).numpy()
+        assert values.shape == (obs.shape[0], 9)
+        targets = batch[Postprocessing.VALUE_TARGETS].numpy()
+        gamma, lam = vector.config.gamma, vector.config.lambda_
+        rewards, term, trunc = (
+            batch[c].numpy().astype(np.float64) for c in (Columns.REWARDS, "terminateds", "truncateds")
+        )
+        for i in range(9):
+            want = compute_value_targets(values[:, i], rewards, term, trunc, gamma, lam)
+            np.testing.assert_allclose(targets[:, i], want, rtol=1e-4, atol=1e-4)
+        # a value reads its own asset's row only
+        perturbed = obs.clone()
+        perturbed[:, 3] += 1.0
+        with torch.no_grad():
+            moved = module.compute_values({Columns.OBS: perturbed}).numpy()
+        np.testing.assert_array_equal(np.delete(moved, 3, axis=1), np.delete(values, 3, axis=1))
+        assert not np.allclose(moved[:, 3], values[:, 3])
+    finally:
+        stock.stop()
+        vector.stop()
+
+
+@pytest.mark.slow
+def test_vector_iac_trains_its_actor_and_per_asset_critic():
+    algo = _algo(["training.sampler=vector", "training.num_envs_per_env_runner=4"])
+    try:
+        module = algo.learner_group._learner.module["default_policy"]
+        before = {k: v.detach().clone() for k, v in module.state_dict().items()}
+        results = [algo.train() for _ in range(3)]
+        after = module.state_dict()
+    finally:
+        algo.stop()
+    stats = results[-1]["learners"]["default_policy"]
+    assert np.isfinite(stats["vf_loss"]) and np.isfinite(stats["policy_loss"])
+    assert 0.0 < results[-1]["env_runners"]["availability"] <= 1.0
+    assert results[-1]["num_env_steps_sampled_lifetime"] == 1200
+    moved = {k for k in before if not torch.equal(before[k], after[k])}
+    assert any(k.startswith("critic.") for k in moved) and any(k.startswith("pi.") for k in moved), sorted(moved)
+
+
+@pytest.mark.parametrize("key", ["model.use_lstm", "model.critic_lstm"])
+def test_vector_iac_with_an_lstm_is_refused_naming_the_key(key):
+    with pytest.raises(ConfigError, match=key):
+        tr.build_algorithm_config(load_experiment(QUICKSTART, [*IAC, "training.sampler=vector", f"{key}=true"]))
