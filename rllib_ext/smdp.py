@@ -33,6 +33,7 @@ from ray.rllib.core.columns import Columns
 from ray.rllib.core.rl_module.apis.value_function_api import ValueFunctionAPI
 from ray.rllib.evaluation.postprocessing import Postprocessing
 from ray.rllib.utils.numpy import convert_to_numpy
+from ray.rllib.utils.postprocessing.zero_padding import split_and_zero_pad_n_episodes
 
 ELAPSED_KEY = "elapsed"
 
@@ -72,6 +73,21 @@ def smdp_value_targets(
     return (advantages + values).astype(np.float32)
 
 
+def unpad_sequences(data: np.ndarray, episode_lens: list[int], max_seq_len: int) -> np.ndarray:
+    """``[B, max_seq_len, ...]`` rows (each episode split into rows of ``max_seq_len`` steps, the last one
+    zero-padded, as RLlib lays out a stateful module's batch) -> the episodes' steps ``[sum(lens), ...]``.
+    RLlib's own ``unpad_data_if_necessary`` takes ``[B, T]`` only; a joint sample's values are ``[B, T, N]``."""
+    need = sum(-(-n // max_seq_len) for n in episode_lens)
+    if need != data.shape[0]:
+        raise ValueError(f"{data.shape[0]} sequence rows, but the episodes of lengths {episode_lens} fill {need}")
+    out, row = [], 0
+    for n in episode_lens:
+        k = -(-n // max_seq_len)
+        out.append(data[row : row + k].reshape(k * max_seq_len, *data.shape[2:])[:n])
+        row += k
+    return np.concatenate(out) if out else data.reshape(0, *data.shape[2:])
+
+
 def step_discounts(elapsed: np.ndarray, gamma: float) -> np.ndarray:
     """``gamma ** elapsed[t + 1]`` for every row (the last row, a bootstrap slot, gets ``gamma``).
 
@@ -101,31 +117,41 @@ class SMDPAdvantageEstimation(GeneralAdvantageEstimation):
             ),
             return_dict=True,
         )
+        episodes_of = list(self.single_agent_episode_iterator(episodes, agents_that_stepped_only=False))
         for module_id, preds in vf_preds.items():
             if preds is None:
                 continue
             module = rl_module[module_id]
-            if module.is_stateful():
-                raise ValueError(f"module {module_id!r}: SMDP / per-agent advantages do not support stateful modules")
             device = preds.device
-            values = convert_to_numpy(preds)
             mb = batch[module_id]
             obs = mb[Columns.OBS]
+            stateful = module.is_stateful()
+            if stateful and isinstance(obs, dict) and ELAPSED_KEY in obs:
+                raise ValueError(f"module {module_id!r}: SMDP advantages do not support stateful modules")
+            lens = [len(e) for e in episodes_of if e.module_id in (None, module_id)]
+            seq = module.model_config["max_seq_len"] if stateful else 0
+
+            def flat(x, lens=lens, seq=seq):  # [B, T, ...] zero-padded sequences -> [sum(lens), ...]
+                return unpad_sequences(convert_to_numpy(x), lens, seq) if seq else convert_to_numpy(x)
+
+            values = flat(preds)
             if isinstance(obs, dict) and ELAPSED_KEY in obs:
                 discounts = step_discounts(convert_to_numpy(obs[ELAPSED_KEY]), self.gamma)
             else:
                 discounts = np.full(values.shape[0], self.gamma)
             targets = smdp_value_targets(
                 values,
-                convert_to_numpy(mb[Columns.REWARDS]),
-                convert_to_numpy(mb[Columns.TERMINATEDS]),
-                convert_to_numpy(mb[Columns.TRUNCATEDS]),
+                flat(mb[Columns.REWARDS]),
+                flat(mb[Columns.TERMINATEDS]),
+                flat(mb[Columns.TRUNCATEDS]),
                 discounts,
                 self.lambda_,
             )
             adv = targets - values
-            adv = (adv - adv.mean()) / max(1e-4, adv.std())
-            mb[Postprocessing.ADVANTAGES] = adv.astype(np.float32)
+            adv = ((adv - adv.mean()) / max(1e-4, adv.std())).astype(np.float32)
+            if stateful:  # back to the batch's sequences
+                adv, targets = (np.stack(split_and_zero_pad_n_episodes(x, lens, seq)) for x in (adv, targets))
+            mb[Postprocessing.ADVANTAGES] = adv
             mb[Postprocessing.VALUE_TARGETS] = targets
         if self._numpy_to_tensor_connector is None:
             self._numpy_to_tensor_connector = NumpyToTensor(as_learner_connector=True, device=device)

@@ -118,9 +118,6 @@ def build_config(experiment: exp_mod.Experiment):
     if joint and model.critic == "iac":
         # one joint action, one value: IAC's per-asset values fit per-agent semantics only
         raise ConfigError(f"{view_key} needs a centralised critic (model.critic maac|convmaac), not iac")
-    if vector and model.critic == "iac" and (model.use_lstm or model.critic_lstm):
-        key = "model.use_lstm" if model.use_lstm else "model.critic_lstm"
-        raise ConfigError(f"{key}: not supported with model.critic: 'iac' on training.sampler: 'vector' yet")
     if joint and model.use_lstm:
         raise ConfigError(
             "training.agent_view: 'joint' does not support model.use_lstm yet (use training.sampler: vector)"

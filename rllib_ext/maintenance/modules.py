@@ -443,8 +443,6 @@ class JointMaintenanceActorCritic(MaintenanceActorCritic):
 
     def setup(self) -> None:
         model = read_model_config(self.model_config).model
-        if model.critic == "iac" and (model.use_lstm or model.critic_lstm):
-            raise ValueError("model.critic: 'iac' on joint samples: no LSTM yet")
         if model.use_lstm and model.actor == "graph":
             raise ValueError("model.use_lstm: not supported with model.actor: 'graph' yet")
         super().setup()
@@ -485,7 +483,22 @@ class JointMaintenanceActorCritic(MaintenanceActorCritic):
         obs = batch[Columns.OBS]
         if isinstance(obs, dict):
             return super().compute_values(batch, embeddings)
+        if self.critic_type == "iac":
+            return self._asset_values(obs)
         return super().compute_values({Columns.OBS: {"obs": obs, "state": obs}}, embeddings)
+
+    def _asset_values(self, obs: torch.Tensor) -> torch.Tensor:
+        """IAC on joint rows ``[B, (T,) N, F]``: each asset's value from its own row, ``[B, (T,) N]``; with
+        the critic LSTM each asset's runs over its own sequence (a row without a time axis: length 1)."""
+        feats = self.critic["body"](obs)
+        if self.critic_lstm:
+            seq = feats if obs.dim() == 4 else feats.unsqueeze(1)  # [B, T, N, H]
+            b, t, n, h = seq.shape
+            y, _ = self.critic["lstm"](seq.transpose(1, 2).reshape(b * n, t, h))
+            feats = y.reshape(b, n, t, -1).transpose(1, 2)
+            if obs.dim() == 3:
+                feats = feats.squeeze(1)
+        return self.critic["value"](feats).squeeze(-1)
 
     def get_train_action_dist_cls(self):
         return IndependentCategoricals

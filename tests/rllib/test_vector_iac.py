@@ -4,7 +4,8 @@ the per-agent view.
 The per-agent view trains IAC on one row per asset and step; the vector sampler holds a network step in
 one joint sample ``[N, F]``. There the critic gives ``[B, N]`` values, GAE runs per asset
 (``learner_config_dict["per_agent_values"]``), and the A2C loss weighs each asset's log-probability by
-its own advantage. For the same weights and the same episode both give the same loss.
+its own advantage. For the same weights and the same chunk, with and without the LSTMs, each asset's
+value targets are the per-agent view's, and the same advantages give the same loss.
 """
 
 from __future__ import annotations
@@ -17,11 +18,11 @@ import torch
 from ray.rllib.core.columns import Columns
 from ray.rllib.evaluation.postprocessing import Postprocessing
 from ray.rllib.utils.postprocessing.value_predictions import compute_value_targets
+from ray.rllib.utils.postprocessing.zero_padding import split_and_zero_pad_n_episodes
 
-from envs.common.config import ConfigError
 from rllib_ext import training as tr
 from rllib_ext.experiment import load_experiment
-from rllib_ext.smdp import smdp_value_targets
+from rllib_ext.smdp import smdp_value_targets, unpad_sequences
 
 REPO = Path(__file__).resolve().parents[2]
 QUICKSTART = REPO / "tune_configs/maintenance/quickstart.yaml"
@@ -46,6 +47,15 @@ def test_per_agent_gae_is_rllibs_gae_on_each_agents_column():
     assert not np.allclose(got[:, 0], got[:, 1])
 
 
+def test_unpad_sequences_undoes_rllibs_zero_padding_with_an_agent_axis():
+    steps = np.arange(2 * 13, dtype=np.float32).reshape(13, 2)  # two episodes, 9 and 4 steps, 2 agents
+    rows = np.stack(split_and_zero_pad_n_episodes(steps, [9, 4], 4))
+    assert rows.shape == (4, 4, 2)  # 3 rows for the first episode, 1 for the second
+    np.testing.assert_array_equal(unpad_sequences(rows, [9, 4], 4), steps)
+    with pytest.raises(ValueError, match="4 sequence rows"):
+        unpad_sequences(rows, [9, 9], 4)
+
+
 def _algo(overrides):
     experiment = load_experiment(QUICKSTART, [*IAC, "training.num_envs_per_env_runner=1", *overrides])
     return tr.build_algorithm_config(experiment).build_algo()
@@ -67,8 +77,30 @@ def _loss(algo, episodes):
     return float(total), batch[module_id], module
 
 
-def test_vector_iac_values_are_each_assets_own_and_its_loss_is_the_per_agent_views():
-    stock, vector = _algo([]), _algo(["training.sampler=vector"])
+LSTM = [
+    "model.use_lstm=true",
+    "model.critic_lstm=true",
+    "model.lstm_cell_size=8",
+    "model.actor_hidden=[16, 16]",
+    "model.critic_hidden=[16, 16]",
+    "model.max_seq_len=7",
+    "algorithm.minibatch_size=null",
+]
+
+
+@pytest.mark.parametrize("extra", [[], LSTM], ids=["mlp", "lstm"])
+def test_vector_iac_values_are_each_assets_own_and_its_loss_is_the_per_agent_views(extra):
+    stock, vector = _algo(extra), _algo(["training.sampler=vector", *extra])
+    seq = 7 if extra else None  # a stateful module's batch: each episode in zero-padded rows of 7 steps
+    steps = 61  # the chunk's 60 steps and its bootstrap slot
+
+    def per_step(x, episodes=1):  # the batch's rows -> [episodes * steps, ...] in step order
+        x = np.asarray(x)
+        return unpad_sequences(x, [steps] * episodes, seq) if seq else x
+
+    def as_rows(x, episodes=1):  # the inverse of per_step
+        return np.stack(split_and_zero_pad_n_episodes(x, [steps] * episodes, seq)) if seq else x
+
     try:
         assert vector.config.learner_config_dict["per_agent_values"] is True
         # the same weights (the per-agent module's parameter names are the joint module's)
@@ -87,24 +119,25 @@ def test_vector_iac_values_are_each_assets_own_and_its_loss_is_the_per_agent_vie
             np.testing.assert_array_equal(a[0].agent_episodes[f"asset_{i}"].get_actions(), joint_actions[:, i])
 
         loss_b, batch, module = _loss(vector, b)
-        # the per-agent view's batch: each asset's 60 steps and its bootstrap slot, one block per asset in
-        # the order the learner connector walks the agents (a set: asset ids say which block is which)
+        # the per-agent view's batch: each asset's steps, one block per asset in the order the learner
+        # connector walks the agents (a set: asset ids say which block is which)
         learner = stock.learner_group._learner
         per_agent = learner._learner_connector(
             rl_module=learner.module, batch={}, episodes=a, shared_data={}, metrics=None
         )["shared"]
         order = [int(aid.split("_")[1]) for aid in a[0].agent_ids]
-        targets_a = per_agent[Postprocessing.VALUE_TARGETS].numpy().reshape(9, 61)
-        targets_b = batch[Postprocessing.VALUE_TARGETS].numpy()
+        targets_a = per_step(per_agent[Postprocessing.VALUE_TARGETS], 9).reshape(9, steps)
+        targets_b = per_step(batch[Postprocessing.VALUE_TARGETS])
+        assert targets_b.shape == (steps, 9)
         for block, asset in enumerate(order):
             # every step's value target is the per-agent view's for that asset (the bootstrap slot is not
             # a step: RLlib's GAE runs over the concatenated blocks, so there it reads the next block)
             np.testing.assert_allclose(targets_b[:60, asset], targets_a[block, :60], rtol=1e-5, atol=1e-5)
         # the same advantages in, the same loss out: the joint loss (each asset's log-probability times its
         # own advantage, summed and divided by N; the value loss averaged over assets) is the per-agent mean
-        rows = lambda x: torch.as_tensor(np.asarray(x)[:, order].T.reshape(-1).copy())  # noqa: E731
-        per_agent[Postprocessing.ADVANTAGES] = rows(batch[Postprocessing.ADVANTAGES])
-        per_agent[Postprocessing.VALUE_TARGETS] = rows(targets_b)
+        for col in (Postprocessing.ADVANTAGES, Postprocessing.VALUE_TARGETS):
+            blocks = per_step(batch[col])[:, order].T.reshape(-1).copy()
+            per_agent[col] = torch.as_tensor(as_rows(blocks, 9))
         with torch.no_grad():
             fwd = learner.module["shared"].forward_train(per_agent)
             loss_a = learner.compute_loss_for_module(
@@ -118,24 +151,23 @@ def test_vector_iac_values_are_each_assets_own_and_its_loss_is_the_per_agent_vie
         end_a, end_b = (r.sample(num_timesteps=40, explore=False) for r in runners)
         assert end_a[0].is_terminated and not end_b[0].is_terminated and end_b[0].is_truncated
 
-        # per-asset values and GAE: [B, N], each column RLlib's GAE on that asset's values
+        # per-asset values and GAE: one value per asset, each column RLlib's GAE on that asset's values
         obs = batch[Columns.OBS]
         with torch.no_grad():
-            values = module.compute_values(batch).numpy()
-        assert values.shape == (obs.shape[0], 9)
-        targets = batch[Postprocessing.VALUE_TARGETS].numpy()
+            values = per_step(module.compute_values(batch).numpy())
+        assert values.shape == (steps, 9)
         gamma, lam = vector.config.gamma, vector.config.lambda_
         rewards, term, trunc = (
-            batch[c].numpy().astype(np.float64) for c in (Columns.REWARDS, "terminateds", "truncateds")
+            per_step(batch[c].numpy()).astype(np.float64) for c in (Columns.REWARDS, "terminateds", "truncateds")
         )
         for i in range(9):
             want = compute_value_targets(values[:, i], rewards, term, trunc, gamma, lam)
-            np.testing.assert_allclose(targets[:, i], want, rtol=1e-4, atol=1e-4)
-        # a value reads its own asset's row only
+            np.testing.assert_allclose(targets_b[:, i], want, rtol=1e-4, atol=1e-4)
+        # a value reads its own asset's row (and, with the LSTM, its own earlier rows) only
         perturbed = obs.clone()
-        perturbed[:, 3] += 1.0
+        perturbed[..., 3, :] += 1.0
         with torch.no_grad():
-            moved = module.compute_values({Columns.OBS: perturbed}).numpy()
+            moved = per_step(module.compute_values({Columns.OBS: perturbed}).numpy())
         np.testing.assert_array_equal(np.delete(moved, 3, axis=1), np.delete(values, 3, axis=1))
         assert not np.allclose(moved[:, 3], values[:, 3])
     finally:
@@ -159,9 +191,3 @@ def test_vector_iac_trains_its_actor_and_per_asset_critic():
     assert results[-1]["num_env_steps_sampled_lifetime"] == 1200
     moved = {k for k in before if not torch.equal(before[k], after[k])}
     assert any(k.startswith("critic.") for k in moved) and any(k.startswith("pi.") for k in moved), sorted(moved)
-
-
-@pytest.mark.parametrize("key", ["model.use_lstm", "model.critic_lstm"])
-def test_vector_iac_with_an_lstm_is_refused_naming_the_key(key):
-    with pytest.raises(ConfigError, match=key):
-        tr.build_algorithm_config(load_experiment(QUICKSTART, [*IAC, "training.sampler=vector", f"{key}=true"]))
