@@ -239,9 +239,12 @@ def tables(base: dict, runs: list[dict], validations: dict[str, dict], reference
         done, walk = (float(np.mean([m[k] for m in eps])) for k in ("completed", "picker_distance_m"))
         lines.append(f"| {h.upper()} | | | {cells[0]} | | {cells[1]} | | {done:.2f} | {walk:.0f} |")
     groups = {CHOICE[layout]: group for layout, group in chosen.items()}
+    seeds = {r["training_seed"] for r in runs}
     for it in sorted({r["checkpoint_iteration"] for r in runs}):
         group = [r for r in runs if r["checkpoint_iteration"] == it]
-        if len({r["training_seed"] for r in group}) > 1:  # a row is a seed mean; a lone seed is in the table above
+        # a row is a mean over every seed; an iteration only some seeds were collected at (a choice) is in
+        # the table above
+        if {r["training_seed"] for r in group} == seeds:
             groups[f"iteration {it}"] = group
     for layout in LAYOUTS:
         pdm, fm = _rate(base["layouts"][layout]["pdm"]), _rate(base["layouts"][layout]["fm"])
