@@ -164,7 +164,7 @@ def tables(data: dict) -> str:
     for mode in MODES:
         rates = [_rate(r["layouts"]["thesis"][mode]) for r in starts]
         label = f"the starting actors (trained on small, chosen on small validation), no retraining, {mode}"
-        lines.append(_seed_row(label, rates, pdm, fm, "0, 0, 0"))
+        lines.append(_seed_row(label, rates, pdm, fm, ", ".join("0" for _ in starts)))
     for group, (_, name) in GROUPS.items():
         mine = [r for r in runs if group_of(r["run"]) == group]
         trained = max(
@@ -219,7 +219,7 @@ def tables(data: dict) -> str:
         "| run | chosen | validation picker pick rate per iteration |",
         "|---|---|---|",
     ]
-    for run, entry in validation["runs"].items():
+    for run, entry in sorted(validation["runs"].items()):
         cells = []
         for it in sorted(entry["checkpoints"], key=int):
             cell = f"{it}: {_rate(entry['checkpoints'][it]['sampled']):.1f}"
