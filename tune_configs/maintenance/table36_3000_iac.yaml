@@ -1,6 +1,7 @@
 # Table 3.6 at the thesis's budget, our tuned row: IAC (each agent's critic sees only its own
-# observation). The vector sampler needs a centralised critic, so IAC trains on RLlib's stock
-# EnvRunner in the per-agent view; otherwise table36_3000.yaml.
+# observation). When these runs were made the vector sampler needed a centralised critic, so IAC
+# trains on RLlib's stock EnvRunner in the per-agent view (kept, so the config reproduces the
+# committed rows; the vector sampler takes IAC since 2026-12-24); otherwise table36_3000.yaml.
 base: table36_3000.yaml
 training:
   sampler: rllib
