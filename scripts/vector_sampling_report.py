@@ -7,7 +7,8 @@ Raw data (docs/results/vector_sampling/):
   throughput_run*.json   benchmarks/vector_sampling.py --json (one run each)
   scaling_run*.json      benchmarks/vector_scaling.py --json
   agreement.json         final iteration of every trial of tune_configs/maintenance/sampler_agreement.yaml
-                         (written by --collect EXPERIMENT_DIR)
+                         (written by --collect EXPERIMENT_DIR; agreement_iac.json: sampler_agreement_iac.yaml,
+                         the file named after the experiment's name)
   warehouse_run*.json    benchmarks/warehouse_sampling.py --out (one run each)
   minibatches_run*.json  benchmarks/minibatch_iterator.py --out (RLlib's minibatch iterator against ours)
   remote_*_run*.json     benchmarks/remote_runners.py --out (1 against 2 remote runners on a local two-node cluster)
@@ -79,7 +80,10 @@ def collect(exp_dir: Path) -> None:
                 "availability_curve": [r["env_runners"].get("availability") for r in rows],
             }
         )
-    (DATA / "agreement.json").write_text(json.dumps({"experiment": exp_dir.name, "trials": trials}, indent=1))
+    # sampler-agreement -> agreement.json, sampler-agreement-iac -> agreement_iac.json
+    suffix = exp_dir.name.removeprefix("sampler-agreement").replace("-", "_")
+    record = {"experiment": exp_dir.name, "config": f"tune_configs/maintenance/sampler_agreement{suffix}.yaml"}
+    (DATA / f"agreement{suffix}.json").write_text(json.dumps(record | {"trials": trials}, indent=1))
 
 
 WAREHOUSE_EVAL_EPISODES = 10
@@ -152,11 +156,12 @@ def tables() -> str:
             for r in d["rows"]
         ]
         out.append("")
-    agreement = DATA / "agreement.json"
-    if agreement.is_file():
-        trials = json.loads(agreement.read_text())["trials"]
+    for agreement in sorted(DATA.glob("agreement*.json")):
+        data = json.loads(agreement.read_text())
+        trials = data["trials"]
+        config = data.get("config", "tune_configs/maintenance/sampler_agreement.yaml")  # the first had none
         out += [
-            "**agreement.json** (`coopmarl tune tune_configs/maintenance/sampler_agreement.yaml`, final iteration)",
+            f"**{agreement.name}** (`coopmarl tune {config}`, final iteration)",
             "",
             "| sampler | seed | availability | maintenance frequency | wall-clock (s) |",
             "|---|---|---|---|---|",
