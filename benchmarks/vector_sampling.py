@@ -180,10 +180,10 @@ def main() -> int:
     )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    fixed = [r for r in args.rows if r in ("stock_ppo", "joint_rllib", "plain_torch")]
-    if args.critic == "iac" and set(fixed) - {"stock_ppo"}:
+    centralised = [r for r in args.rows if r in ("joint_rllib", "plain_torch")]  # they train convMAAC only
+    if args.critic == "iac" and centralised:
         raise SystemExit(
-            f"--critic iac: rows {fixed} train a centralised critic; use --rows per_agent stock_ppo vector"
+            f"--critic iac: rows {centralised} train a centralised critic; use --rows per_agent stock_ppo vector"
         )
     import ray
 

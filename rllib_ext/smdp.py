@@ -117,7 +117,6 @@ class SMDPAdvantageEstimation(GeneralAdvantageEstimation):
             ),
             return_dict=True,
         )
-        episodes_of = list(self.single_agent_episode_iterator(episodes, agents_that_stepped_only=False))
         for module_id, preds in vf_preds.items():
             if preds is None:
                 continue
@@ -125,18 +124,25 @@ class SMDPAdvantageEstimation(GeneralAdvantageEstimation):
             device = preds.device
             mb = batch[module_id]
             obs = mb[Columns.OBS]
-            stateful = module.is_stateful()
-            if stateful and isinstance(obs, dict) and ELAPSED_KEY in obs:
-                raise ValueError(f"module {module_id!r}: SMDP advantages do not support stateful modules")
-            lens = [len(e) for e in episodes_of if e.module_id in (None, module_id)]
-            seq = module.model_config["max_seq_len"] if stateful else 0
+            elapsed = obs.get(ELAPSED_KEY) if isinstance(obs, dict) else None
+            lens: list[int] = []
+            seq = 0  # a stateful module's batch is zero-padded rows of max_seq_len steps per episode
+            if module.is_stateful():
+                if elapsed is not None:
+                    raise ValueError(f"module {module_id!r}: SMDP advantages do not support stateful modules")
+                seq = module.model_config["max_seq_len"]
+                lens = [
+                    len(e)
+                    for e in self.single_agent_episode_iterator(episodes, agents_that_stepped_only=False)
+                    if e.module_id in (None, module_id)
+                ]
 
             def flat(x, lens=lens, seq=seq):  # [B, T, ...] zero-padded sequences -> [sum(lens), ...]
                 return unpad_sequences(convert_to_numpy(x), lens, seq) if seq else convert_to_numpy(x)
 
             values = flat(preds)
-            if isinstance(obs, dict) and ELAPSED_KEY in obs:
-                discounts = step_discounts(convert_to_numpy(obs[ELAPSED_KEY]), self.gamma)
+            if elapsed is not None:
+                discounts = step_discounts(convert_to_numpy(elapsed), self.gamma)
             else:
                 discounts = np.full(values.shape[0], self.gamma)
             targets = smdp_value_targets(
@@ -149,7 +155,7 @@ class SMDPAdvantageEstimation(GeneralAdvantageEstimation):
             )
             adv = targets - values
             adv = ((adv - adv.mean()) / max(1e-4, adv.std())).astype(np.float32)
-            if stateful:  # back to the batch's sequences
+            if seq:  # back to the batch's sequences
                 adv, targets = (np.stack(split_and_zero_pad_n_episodes(x, lens, seq)) for x in (adv, targets))
             mb[Postprocessing.ADVANTAGES] = adv
             mb[Postprocessing.VALUE_TARGETS] = targets
