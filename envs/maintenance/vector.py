@@ -6,8 +6,10 @@ Observation    ``[K, N, F]`` float32: copy ``k``'s network state, row ``i`` = as
                local observation (so the global state is stored once per env step)
 Action         ``[K, N]`` integer action ids (validated per copy, errors name the copy and agent)
 Reward         ``[K]``: each copy's shared reward times ``reward_scale``
-Episode end    a copy is truncated after ``episode_length`` steps; it is NOT reset by
-               :meth:`step` — call :meth:`reset_one` (the sampler decides when)
+Episode end    a copy is truncated after ``episode_length`` steps (terminated instead with
+               ``time_limit_terminates=True``: what RLlib's multi-agent episode makes of the
+               per-agent view's all-truncated end); it is NOT reset by :meth:`step` — call
+               :meth:`reset_one` (the sampler decides when)
 Seeding        ``reset_one(k, seed)`` reseeds copy ``k``'s episode-seed stream exactly as
                ``MaintenanceJointView.reset(seed=...)`` does; ``seed=None`` draws the next
                episode from that stream (so copy ``k`` replays a single view seeded alike)
@@ -30,11 +32,20 @@ from envs.maintenance.views import MaintenanceJointView
 class MaintenanceVectorEnv:
     """``num_envs`` joint views; arrays in, arrays out (see the module table)."""
 
-    def __init__(self, config: MaintenanceConfig, num_envs: int, reward_scale: float = 1.0):
+    def __init__(
+        self,
+        config: MaintenanceConfig,
+        num_envs: int,
+        reward_scale: float = 1.0,
+        time_limit_terminates: bool = False,
+    ):
         if int(num_envs) != num_envs or num_envs < 1:
             raise ValueError(f"num_envs: {num_envs!r} must be an integer >= 1")
+        if not isinstance(time_limit_terminates, (bool, np.bool_)):
+            raise ValueError(f"time_limit_terminates: {time_limit_terminates!r} must be true or false")
         self.config = config
         self.num_envs = int(num_envs)
+        self.time_limit_terminates = bool(time_limit_terminates)
         self.views = [MaintenanceJointView(config, reward_scale=reward_scale) for _ in range(self.num_envs)]
         self.single_observation_space: spaces.Box = self.views[0].observation_space
         self.single_action_space: spaces.MultiDiscrete = self.views[0].action_space
@@ -77,4 +88,6 @@ class MaintenanceVectorEnv:
             rewards[k] = reward
             truncated[k] = trunc
             infos.append(info)
+        if self.time_limit_terminates:
+            return self.obs, rewards, truncated, np.zeros(self.num_envs, dtype=bool), infos
         return self.obs, rewards, np.zeros(self.num_envs, dtype=bool), truncated, infos

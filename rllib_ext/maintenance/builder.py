@@ -148,6 +148,10 @@ def build_config(experiment: exp_mod.Experiment):
     wrapper = {"reward_scale": default_reward_scale(algo.reward_scale, env_config)}
     if env_config.family is not None and model.critic == "convmaac":
         wrapper["family_state"] = True  # the critic reads each sample's own network
+    if vector and not joint:
+        # per-agent semantics: RLlib's MultiAgentEpisode turns the per-agent view's all-truncated end into
+        # termination (no bootstrap at the time limit); the vector sampler's episodes end the same way
+        wrapper["time_limit_terminates"] = True
     config = (
         config_class()
         .environment(env_name, env_config=to_mapping(env_config) | wrapper)

@@ -36,7 +36,14 @@ JOINT_ENV_NAME = "coopmarl_maintenance_joint"
 
 #: Keys of the RLlib ``env_config`` that configure the adapter rather than the
 #: simulator (everything else must be a MaintenanceConfig field).
-WRAPPER_KEYS = ("reward_scale", "local_only", "family_state", "_fault_injection_step", "_fault_injection_marker")
+WRAPPER_KEYS = (
+    "reward_scale",
+    "local_only",
+    "family_state",
+    "time_limit_terminates",
+    "_fault_injection_step",
+    "_fault_injection_marker",
+)
 
 
 def parse_env_config(config: dict[str, Any] | MaintenanceConfig | None) -> tuple[MaintenanceConfig, dict[str, Any]]:

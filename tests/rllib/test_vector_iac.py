@@ -94,9 +94,9 @@ def test_vector_iac_values_are_each_assets_own_and_its_loss_is_the_per_agent_vie
     seq = 7 if extra else None  # a stateful module's batch: each episode in zero-padded rows of 7 steps
     steps = 61  # the chunk's 60 steps and its bootstrap slot
 
-    def per_step(x, episodes=1):  # the batch's rows -> [episodes * steps, ...] in step order
+    def per_step(x, episodes=1, length=steps):  # the batch's rows -> [episodes * length, ...] in step order
         x = np.asarray(x)
-        return unpad_sequences(x, [steps] * episodes, seq) if seq else x
+        return unpad_sequences(x, [length] * episodes, seq) if seq else x
 
     def as_rows(x, episodes=1):  # the inverse of per_step
         return np.stack(split_and_zero_pad_n_episodes(x, [steps] * episodes, seq)) if seq else x
@@ -145,11 +145,21 @@ def test_vector_iac_values_are_each_assets_own_and_its_loss_is_the_per_agent_vie
             )
         np.testing.assert_allclose(loss_b, float(loss_a), rtol=1e-5)
 
-        # at the time limit the two part (docs/results/vector_sampling.md): RLlib's multi-agent episode
-        # declares itself terminated once every agent is done, truncated or not, so the per-agent view
-        # does not bootstrap there; the joint sample is truncated and does
+        # at the time limit both end terminated (docs/results/vector_sampling.md): RLlib's multi-agent episode
+        # declares itself terminated once every agent is done, truncated or not, and the vector sampler's
+        # per-agent semantics end its joint sample the same way, so neither bootstraps the last step
         end_a, end_b = (r.sample(num_timesteps=40, explore=False) for r in runners)
-        assert end_a[0].is_terminated and not end_b[0].is_terminated and end_b[0].is_truncated
+        assert end_a[0].is_terminated and end_b[0].is_terminated and not end_b[0].is_truncated
+        _, end_batch, _ = _loss(vector, end_b)
+        end_per_agent = learner._learner_connector(
+            rl_module=learner.module, batch={}, episodes=end_a, shared_data={}, metrics=None
+        )["shared"]
+        end_order = [int(aid.split("_")[1]) for aid in end_a[0].agent_ids]
+        end_steps = 41  # the 40 steps to the limit and the (masked) slot after the last
+        end_targets_a = per_step(end_per_agent[Postprocessing.VALUE_TARGETS], 9, end_steps).reshape(9, end_steps)
+        end_targets_b = per_step(end_batch[Postprocessing.VALUE_TARGETS], 1, end_steps)
+        for block, asset in enumerate(end_order):
+            np.testing.assert_allclose(end_targets_b[:40, asset], end_targets_a[block, :40], rtol=1e-5, atol=1e-5)
 
         # per-asset values and GAE: one value per asset, each column RLlib's GAE on that asset's values
         obs = batch[Columns.OBS]

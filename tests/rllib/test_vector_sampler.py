@@ -40,6 +40,25 @@ def test_vector_view_replays_k_independent_joint_views_across_episode_ends():
     assert ends == 2 * k
 
 
+def test_vector_view_can_end_its_episodes_terminated_at_the_time_limit():
+    config = MaintenanceConfig(topology="star", episode_length=20)
+    plain, ending = MaintenanceVectorEnv(config, 2), MaintenanceVectorEnv(config, 2, time_limit_terminates=True)
+    np.testing.assert_array_equal(plain.reset([3, 4]), ending.reset([3, 4]))
+    rng = np.random.default_rng(1)
+    for t in range(20):
+        actions = rng.integers(0, 7, size=(2, config.num_assets))
+        obs_a, rew_a, term_a, trunc_a, info_a = plain.step(actions)
+        obs_b, rew_b, term_b, trunc_b, info_b = ending.step(actions)
+        np.testing.assert_array_equal(obs_a, obs_b)
+        np.testing.assert_array_equal(rew_a, rew_b)
+        assert info_a == info_b
+        last = t == 19
+        assert list(trunc_a) == [last, last] and not term_a.any()
+        assert list(term_b) == [last, last] and not trunc_b.any()
+    with pytest.raises(ValueError, match="time_limit_terminates"):
+        MaintenanceVectorEnv(config, 2, time_limit_terminates="yes")
+
+
 def test_vector_view_names_the_copy_and_agent_of_a_bad_action():
     venv = MaintenanceVectorEnv(MaintenanceConfig(topology="star"), 2)
     venv.reset([0, 1])
@@ -83,10 +102,13 @@ def test_vector_sampler_per_agent_semantics_reach_the_learner_config():
     assert config.env_runner_cls.__name__ == "VectorEnvRunner"
     assert config.learner_config_dict["per_agent_mean"] == 9
     assert config.minibatch_size == 45  # 400 agent steps = 45 network steps of 9 assets (rounded up)
+    # per-agent semantics end at the time limit terminated, as the per-agent view's MultiAgentEpisode does
+    assert config.env_config["time_limit_terminates"] is True
     joint = tr.build_algorithm_config(
         load_experiment(QUICKSTART, ["training.sampler=vector", "training.agent_view=joint"])
     )
     assert "per_agent_mean" not in joint.learner_config_dict and joint.minibatch_size == 400
+    assert "time_limit_terminates" not in joint.env_config  # the joint view's stock episodes stay truncated
 
 
 @pytest.mark.parametrize(
