@@ -8,7 +8,8 @@ Raw data (docs/results/vector_sampling/):
   scaling_run*.json      benchmarks/vector_scaling.py --json
   agreement.json         final iteration of every trial of tune_configs/maintenance/sampler_agreement.yaml
                          (written by --collect EXPERIMENT_DIR; agreement_iac.json: sampler_agreement_iac.yaml,
-                         the file named after the experiment's name)
+                         the file named after the experiment's name; --tag _terminated: the reruns after the
+                         vector sampler's per-agent semantics ended episodes terminated at the time limit)
   warehouse_run*.json    benchmarks/warehouse_sampling.py --out (one run each)
   minibatches_run*.json  benchmarks/minibatch_iterator.py --out (RLlib's minibatch iterator against ours)
   remote_*_run*.json     benchmarks/remote_runners.py --out (1 against 2 remote runners on a local two-node cluster)
@@ -59,8 +60,12 @@ def _evaluate_final(trial_dir: Path) -> dict:
     }
 
 
-def collect(exp_dir: Path) -> None:
-    """agreement.json from a finished sampler-agreement sweep: per trial, its grid point and final metrics."""
+def collect(exp_dir: Path, tag: str = "") -> None:
+    """agreement.json from a finished sampler-agreement sweep: per trial, its grid point and final metrics.
+
+    ``tag`` is appended to the file name (``agreement_iac_terminated.json``) and recorded as the vector
+    sampler's time-limit end: files without it were made while that end bootstrapped (before f2a783a).
+    """
     trials = []
     for params in sorted(exp_dir.glob("*/params.json")):
         grid = json.loads(params.read_text()).get("grid", {})
@@ -83,7 +88,8 @@ def collect(exp_dir: Path) -> None:
     # sampler-agreement -> agreement.json, sampler-agreement-iac -> agreement_iac.json
     suffix = exp_dir.name.removeprefix("sampler-agreement").replace("-", "_")
     record = {"experiment": exp_dir.name, "config": f"tune_configs/maintenance/sampler_agreement{suffix}.yaml"}
-    (DATA / f"agreement{suffix}.json").write_text(json.dumps(record | {"trials": trials}, indent=1))
+    record["vector_time_limit"] = "terminated" if tag else "bootstrap"
+    (DATA / f"agreement{suffix}{tag}.json").write_text(json.dumps(record | {"trials": trials}, indent=1))
 
 
 WAREHOUSE_EVAL_EPISODES = 10
@@ -160,8 +166,12 @@ def tables() -> str:
         data = json.loads(agreement.read_text())
         trials = data["trials"]
         config = data.get("config", "tune_configs/maintenance/sampler_agreement.yaml")  # the first had none
+        ending = {
+            "bootstrap": "the vector sampler bootstrapped the last step at the time limit (before f2a783a)",
+            "terminated": "the vector sampler's episodes end terminated at the time limit, as the per-agent view's",
+        }[data.get("vector_time_limit", "bootstrap")]
         out += [
-            f"**{agreement.name}** (`coopmarl tune {config}`, final iteration)",
+            f"**{agreement.name}** (`coopmarl tune {config}`, final iteration; {ending})",
             "",
             "| sampler | seed | availability | maintenance frequency | wall-clock (s) |",
             "|---|---|---|---|---|",
@@ -302,10 +312,13 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true")
     parser.add_argument("--collect", metavar="EXPERIMENT_DIR")
+    parser.add_argument(
+        "--tag", default="", help="with --collect: appended to the file name, e.g. _terminated (see collect)"
+    )
     parser.add_argument("--collect-warehouse", metavar="EXPERIMENT_DIR")
     args = parser.parse_args()
     if args.collect:
-        collect(Path(args.collect))
+        collect(Path(args.collect), args.tag)
     if args.collect_warehouse:
         collect_warehouse(Path(args.collect_warehouse))
     return rewrite_between(DOC, BEGIN, END, tables(), args.check, f"run scripts/{Path(__file__).name}")
