@@ -83,7 +83,33 @@ SWEEPS: dict[str, tuple[str, list[str], str | None]] = {
         ["--set", "algorithm.minibatch_size=400", "--set", "training.sampler=rllib", "--set", ONE],
         None,
     ),
+    # after the vector sampler's per-agent semantics end an episode terminated at the time limit, as the
+    # per-agent view does (commit f2a783a; every vector sweep above bootstrapped there, BOOTSTRAPPED):
+    # first_mb400's two trials, and the thesis setup on star, where 4 of 6 trials collapsed
+    "mb400_terminated": (
+        "table36_3000.yaml",
+        ["--set", "algorithm.minibatch_size=400", "--set", ONE.replace("[star]", "[complete, star]")],
+        None,
+    ),
+    "thesis_star_terminated": (
+        "table36_3000_thesis.yaml",
+        ["--set", "tune.grid={model.critic: [convmaac, maac], env.config.topology: [star], training.seed: [0, 1, 2]}"],
+        None,
+    ),
 }
+#: The vector-sampler sweeps run before commit f2a783a: their episodes bootstrapped the last step from the
+#: critic at the time limit, where the per-agent view's (and later sweeps') end terminated.
+BOOTSTRAPPED = frozenset(
+    {
+        "table36_3000",
+        "table36_3000_comm",
+        "table36_3000_thesis",
+        "table36_3000_thesis_comm",
+        "first_mb400",
+        "diag_whole_batch",
+        "diag_thesis_rates",
+    }
+)
 # the table's rows: (label, what differs), in SWEEPS' order
 ROWS = {
     "ours": "ours",
@@ -421,7 +447,9 @@ def tables(raw: dict, curves: list[dict]) -> str:
         "",
         "Every trial of every run, the table's and the others (test-episode means; validation: "
         f"{raw['validation']['episodes']} episodes from seed {raw['validation']['seed']}, run for the "
-        "trials outside the table only):",
+        'trials outside the table only). Sampler "vector, bootstrap": run before the vector sampler\'s '
+        "per-agent semantics ended episodes terminated at the time limit (commit f2a783a), so the last step "
+        "of each episode bootstrapped from the critic; on every other row it did not:",
         "",
     ]
     lines += [
@@ -442,9 +470,10 @@ def tables(raw: dict, curves: list[dict]) -> str:
             vf = _means(val, "maintenance_frequency", **key)[t["seed"]]
             v = f"{va:.4f} / {vf:.3f}"
         stopped = "" if t["iterations"] >= t["planned_iterations"] else f" (stopped at {t['iterations']})"
+        sampler = t["sampler"] + (", bootstrap" if t["sampler"] == "vector" and t["sweep"] in BOOTSTRAPPED else "")
         mb = "batch" if t["minibatch_size"] is None else str(t["minibatch_size"])
         lines.append(
-            f"| {t['sweep']} | {t['method']} | {t['topology']} | {t['seed']} | {t['sampler']} | {mb} | "
+            f"| {t['sweep']} | {t['method']} | {t['topology']} | {t['seed']} | {sampler} | {mb} | "
             f"{t['actor_lr']:g} / {t['critic_lr']:g} | {t['env_steps'] // 100:,}{stopped} | {t['train_time_s']:.0f} | "
             f"{m['availability']:.4f} | {m['maintenance_frequency']:.3f} | {m['episode_return']:.1f} | {v} |"
         )
