@@ -83,19 +83,19 @@ SWEEPS: dict[str, tuple[str, list[str], str | None]] = {
         ["--set", "algorithm.minibatch_size=400", "--set", "training.sampler=rllib", "--set", ONE],
         None,
     ),
-    # after the vector sampler's per-agent semantics end an episode terminated at the time limit, as the
-    # per-agent view does (commit f2a783a; every vector sweep above bootstrapped there, BOOTSTRAPPED):
-    # first_mb400's two trials, and the thesis setup on star, where 4 of 6 trials collapsed
+    # After the vector sampler's per-agent semantics ended an episode terminated at the time limit, as the
+    # per-agent view does (commit f2a783a; every vector sweep above bootstrapped there: BOOTSTRAPPED).
+    # first_mb400's two trials again, then the table's vector sweeps again, as two rows of their own (IAC
+    # trained on the stock EnvRunner, which the change does not touch, so it is not rerun)
     "mb400_terminated": (
         "table36_3000.yaml",
         ["--set", "algorithm.minibatch_size=400", "--set", ONE.replace("[star]", "[complete, star]")],
         None,
     ),
-    "thesis_star_terminated": (
-        "table36_3000_thesis.yaml",
-        ["--set", "tune.grid={model.critic: [convmaac, maac], env.config.topology: [star], training.seed: [0, 1, 2]}"],
-        None,
-    ),
+    "table36_3000_thesis_t": ("table36_3000_thesis.yaml", [], "thesis_t"),
+    "table36_3000_t": ("table36_3000.yaml", [], "ours_t"),
+    "table36_3000_comm_t": ("table36_3000_comm.yaml", [], "ours_t"),
+    "table36_3000_thesis_comm_t": ("table36_3000_thesis_comm.yaml", [], "thesis_t"),
 }
 #: The vector-sampler sweeps run before commit f2a783a: their episodes bootstrapped the last step from the
 #: critic at the time limit, where the per-agent view's (and later sweeps') end terminated.
@@ -114,6 +114,8 @@ BOOTSTRAPPED = frozenset(
 ROWS = {
     "ours": "ours",
     "thesis": "ours, thesis setup",
+    "ours_t": "ours, ends terminated",
+    "thesis_t": "ours, thesis setup, ends terminated",
 }
 EVAL_SEED = 10_000  # test episodes: seeds never used in training
 VAL_SEED = 20_000  # validation episodes (the diagnostics' choice), never used for the table
