@@ -45,6 +45,8 @@ CURVES = DATA / "curves.json"
 FIGURE = DATA / "curves.png"
 FIGURE_OTHER = DATA / "curves_other_runs.png"
 FIGURE_THESIS = DATA / "curves_thesis_setup.png"
+FIGURE_OURS_T = DATA / "curves_terminated.png"
+FIGURE_THESIS_T = DATA / "curves_thesis_setup_terminated.png"
 FIGURE_TRACE = DATA / "trajectory_star_router.png"
 DOC = ROOT / "docs" / "results" / "maintenance_table36.md"
 BEGIN, END = "<!-- tables:begin -->", "<!-- tables:end -->"
@@ -585,9 +587,14 @@ def report(check: bool) -> int:
     )
     if not check:
         table = _table_sweeps()
-        figure(raw, curves, FIGURE, _table_sweeps("ours"), "Table 3.6, our row", low=0.6)
-        if any(c["sweep"] in _table_sweeps("thesis") for c in curves):
-            figure(raw, curves, FIGURE_THESIS, _table_sweeps("thesis"), "Table 3.6, thesis setup", low=0.2)
+        for row, path, title, low in (
+            ("ours", FIGURE, "Table 3.6, our row", 0.6),
+            ("thesis", FIGURE_THESIS, "Table 3.6, thesis setup", 0.2),
+            ("ours_t", FIGURE_OURS_T, "our row, ends terminated", 0.6),
+            ("thesis_t", FIGURE_THESIS_T, "thesis setup, ends terminated", 0.2),
+        ):
+            if any(c["sweep"] in _table_sweeps(row) for c in curves):
+                figure(raw, curves, path, _table_sweeps(row), title, low=low)
         figure(raw, curves, FIGURE_OTHER, set(SWEEPS) - table, "other runs")
         figure_trajectory(raw, FIGURE_TRACE)
     return rc
