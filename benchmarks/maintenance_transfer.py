@@ -444,7 +444,7 @@ def row_title(raw: dict, label: str) -> str:
     if network_of(label) == FAMILY:
         return "trained on the family (trees and stars of 5-50 assets)" + (f" [{tag}]" if tag else "")
     if "graph" in actors:
-        return f"trained on {network_of(label)} (graph actor)"
+        return f"trained on {network_of(label)} (graph actor)" + (f" [{tag}]" if tag != "graph" else "")
     return f"trained on {network_of(label)}" + (f" [{tag}]" if tag else "")
 
 
