@@ -163,6 +163,30 @@ def _checkpoint_index(path: Path) -> int:
     return int(path.name.rpartition("_")[2])
 
 
+def _checkpoint_files(path: Path) -> set[str] | None:
+    """The files of an RLlib checkpoint directory, relative to it, or None when it is visibly incomplete:
+    no ``algorithm_state.pkl`` or ``rllib_checkpoint.json``, or a component directory (one with
+    ``class_and_ctor_args.pkl``) without its ``state.pkl`` / ``module_state.pkl``, which is what a
+    ``keep_checkpoints`` deletion cut short by a kill leaves behind."""
+    if not (path / "algorithm_state.pkl").is_file() or not (path / "rllib_checkpoint.json").is_file():
+        return None
+    for ctor in path.rglob("class_and_ctor_args.pkl"):
+        parent = ctor.parent
+        if parent != path and not ((parent / "state.pkl").is_file() or (parent / "module_state.pkl").is_file()):
+            return None
+    return {str(f.relative_to(path)) for f in path.rglob("*") if f.is_file()}
+
+
+def complete_checkpoints(trial_dir: Path) -> list[Path]:
+    """The checkpoints of a trial directory that a restore can read, oldest first: each one that
+    :func:`_checkpoint_files` does not find incomplete and that holds every file the trial's other such
+    checkpoints hold (a half-deleted checkpoint can lose a whole component directory first)."""
+    found = {p: _checkpoint_files(p) for p in trial_dir.glob("checkpoint_*") if p.is_dir()}
+    found = {p: files for p, files in found.items() if files is not None}
+    union = set().union(*found.values()) if found else set()
+    return sorted((p for p, files in found.items() if files >= union), key=_checkpoint_index)
+
+
 def iteration_rows(trial_dir: Path) -> dict[int, dict[str, Any]]:
     """training_iteration -> the last row result.json holds for it (a half-written last line is skipped).
 
@@ -188,7 +212,8 @@ def repair_deleted_checkpoints(exp_dir: Path) -> list[str]:
     but writes its experiment state only every ``training.experiment_state_every_s``. A driver
     killed in between leaves a state naming a checkpoint that no longer exists, and the resumed
     trial fails twice with "Could not recover from checkpoint as it does not exist on storage
-    anymore". The checkpoints left in the trial directory whose iteration result.json logged are
+    anymore"; killed during the deletion, it leaves one half deleted (:func:`complete_checkpoints`),
+    and the restore fails on a missing ``state.pkl``. The checkpoints left in the trial directory whose iteration result.json logged are
     registered in the order Tune wrote them (with that row, so ``keep_checkpoints`` ranks them as
     Tune would have), the trial continues from the newest of them and its checkpoint index follows;
     one persisted but never logged (the driver died first) is skipped and later overwritten, as
@@ -212,14 +237,12 @@ def _repair_trial(trial: dict[str, Any], meta: dict[str, Any]) -> str | None:
     latest = getattr(manager, "latest_checkpoint_result", None)
     if latest is None or getattr(latest.checkpoint.filesystem, "type_name", "local") != "local":
         return None
-    if Path(latest.checkpoint.path).exists():
-        return None
     trial_dir = Path(latest.checkpoint.path).parent
-    left = sorted(
-        (p for p in trial_dir.glob("checkpoint_*") if p.is_dir() and (p / "algorithm_state.pkl").is_file()),
-        key=_checkpoint_index,
-    )
-    known = {r.checkpoint.path for r in manager._checkpoint_results if Path(r.checkpoint.path).exists()}
+    left = complete_checkpoints(trial_dir)
+    if Path(latest.checkpoint.path) in left:
+        return None
+    what = "half-deleted" if Path(latest.checkpoint.path).exists() else "deleted"
+    known = {r.checkpoint.path for r in manager._checkpoint_results if Path(r.checkpoint.path) in left}
     manager._checkpoint_results = [r for r in manager._checkpoint_results if r.checkpoint.path in known]
     manager._latest_checkpoint_result = None
     rows = iteration_rows(trial_dir)
@@ -249,7 +272,7 @@ def _repair_trial(trial: dict[str, Any], meta: dict[str, Any]) -> str | None:
         )
         trial["storage"].current_checkpoint_index = _checkpoint_index(newest)
         return (
-            f"{trial_dir.name}: its saved checkpoint {Path(latest.checkpoint.path).name} was deleted "
+            f"{trial_dir.name}: its saved checkpoint {Path(latest.checkpoint.path).name} was {what} "
             f"by keep_checkpoints before the state was saved; continuing from {newest.name}"
         )
     manager._checkpoint_results = []

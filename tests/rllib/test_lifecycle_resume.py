@@ -72,12 +72,15 @@ def saved_latest_checkpoints(exp_dir: Path) -> dict[str, tuple[str, Path]]:
     return out
 
 
-def test_sigkilled_sweep_resumes_without_rerunning_finished_trials(tmp_path):
+@pytest.mark.parametrize("how", ["deleted", "half-deleted"])
+def test_sigkilled_sweep_resumes_without_rerunning_finished_trials(tmp_path, how):
     """Also the race of issue 17: Tune deletes checkpoints beyond keep_checkpoints as soon as a newer one is
     registered but saves its experiment state only every 2 s, so a driver killed in between leaves a state
     naming a deleted checkpoint ("Could not recover from checkpoint as it does not exist on storage
-    anymore" on resume). The test makes that state every time: it keeps every checkpoint, then deletes the
-    one the saved state names for the interrupted trial; --resume must continue from one that is left."""
+    anymore" on resume), or, killed during the deletion, a half-deleted one (the restore fails on a missing
+    ``learner_group/learner/state.pkl``; seen in a full suite's random-kill test). The test makes that state
+    every time: it keeps every checkpoint, then deletes (all of, or the learner's state of) the one the
+    saved state names for the interrupted trial; --resume must continue from one that is left."""
     raw = {
         "env": {"name": "maintenance", "config": {"topology": "star"}},
         "algorithm": {"name": "a2c", "train_batch_size": 400},
@@ -139,12 +142,15 @@ def test_sigkilled_sweep_resumes_without_rerunning_finished_trials(tmp_path):
     for name, ckpt in interrupted.items():
         # the kill point (second iteration + 2.5 s) leaves an older checkpoint to continue from
         assert int(ckpt.name.rpartition("_")[2]) >= 1, (name, ckpt)
-        shutil.rmtree(ckpt)  # what keep_checkpoints does when a newer one is registered before the state save
+        if how == "deleted":
+            shutil.rmtree(ckpt)  # what keep_checkpoints does when a newer one is registered before the state save
+        else:  # its rmtree cut short by the kill: the root files are left, one component's state is gone
+            (ckpt / "learner_group" / "learner" / "state.pkl").unlink()
 
     out = tune(cfg, "--resume")
     assert out.returncode == 0, out.stderr[-3000:]
     for name, ckpt in interrupted.items():
-        assert f"{name}: its saved checkpoint {ckpt.name} was deleted" in out.stderr, out.stderr[-3000:]
+        assert f"{name}: its saved checkpoint {ckpt.name} was {how}" in out.stderr, out.stderr[-3000:]
     summary = json.loads(out.stdout.strip().splitlines()[-1])
     assert summary["trials"] == 2 and summary["failed_trials"] == 0
     assert Path(summary["experiment_dir"]) == exp_dir.resolve()
