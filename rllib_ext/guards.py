@@ -181,9 +181,9 @@ def complete_checkpoints(trial_dir: Path) -> list[Path]:
     """The checkpoints of a trial directory that a restore can read, oldest first: each one that
     :func:`_checkpoint_files` does not find incomplete and that holds every file the trial's other such
     checkpoints hold (a half-deleted checkpoint can lose a whole component directory first)."""
-    found = {p: _checkpoint_files(p) for p in trial_dir.glob("checkpoint_*") if p.is_dir()}
-    found = {p: files for p, files in found.items() if files is not None}
-    union = set().union(*found.values()) if found else set()
+    listed = {p: _checkpoint_files(p) for p in trial_dir.glob("checkpoint_*") if p.is_dir()}
+    found = {p: files for p, files in listed.items() if files is not None}
+    union: set[str] = set().union(*found.values())
     return sorted((p for p, files in found.items() if files >= union), key=_checkpoint_index)
 
 
