@@ -168,13 +168,18 @@ def _checkpoint_files(path: Path) -> set[str] | None:
     no ``algorithm_state.pkl`` or ``rllib_checkpoint.json``, or a component directory (one with
     ``class_and_ctor_args.pkl``) without its ``state.pkl`` / ``module_state.pkl``, which is what a
     ``keep_checkpoints`` deletion cut short by a kill leaves behind."""
-    if not (path / "algorithm_state.pkl").is_file() or not (path / "rllib_checkpoint.json").is_file():
+    files = {f.relative_to(path) for f in path.rglob("*") if f.is_file()}
+    if not {Path("algorithm_state.pkl"), Path("rllib_checkpoint.json")} <= files:
         return None
-    for ctor in path.rglob("class_and_ctor_args.pkl"):
-        parent = ctor.parent
-        if parent != path and not ((parent / "state.pkl").is_file() or (parent / "module_state.pkl").is_file()):
+    for f in files:
+        d = f.parent
+        if (
+            f.name == "class_and_ctor_args.pkl"
+            and d != Path(".")
+            and not {d / "state.pkl", d / "module_state.pkl"} & files
+        ):
             return None
-    return {str(f.relative_to(path)) for f in path.rglob("*") if f.is_file()}
+    return {str(f) for f in files}
 
 
 def complete_checkpoints(trial_dir: Path) -> list[Path]:

@@ -63,8 +63,9 @@ def _evaluate_final(trial_dir: Path) -> dict:
 def collect(exp_dir: Path, tag: str = "") -> None:
     """agreement.json from a finished sampler-agreement sweep: per trial, its grid point and final metrics.
 
-    ``tag`` is appended to the file name (``agreement_iac_terminated.json``) and recorded as the vector
-    sampler's time-limit end: files without it were made while that end bootstrapped (before f2a783a).
+    ``tag`` is appended to the file name (``agreement_iac_terminated.json``). The file records the vector
+    sampler's time-limit end as this code makes it (terminated since f2a783a); files without that field
+    were made while it bootstrapped.
     """
     trials = []
     for params in sorted(exp_dir.glob("*/params.json")):
@@ -88,7 +89,7 @@ def collect(exp_dir: Path, tag: str = "") -> None:
     # sampler-agreement -> agreement.json, sampler-agreement-iac -> agreement_iac.json
     suffix = exp_dir.name.removeprefix("sampler-agreement").replace("-", "_")
     record = {"experiment": exp_dir.name, "config": f"tune_configs/maintenance/sampler_agreement{suffix}.yaml"}
-    record["vector_time_limit"] = "terminated" if tag else "bootstrap"
+    record["vector_time_limit"] = "terminated"  # per-agent semantics end there since f2a783a (the builder)
     (DATA / f"agreement{suffix}{tag}.json").write_text(json.dumps(record | {"trials": trials}, indent=1))
 
 
