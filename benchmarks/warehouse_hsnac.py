@@ -186,6 +186,46 @@ def view_random_steps_per_s(config, model, seconds: float) -> tuple[float, float
     return env_steps / dt, env.total_warehouse_steps / dt
 
 
+def vector_view_steps_per_s(config, model, seconds: float, num_envs: int, api: str) -> dict[str, float]:
+    """Warehouse steps/s of ``num_envs`` copies in lockstep (``envs.warehouse.vector``, no RLlib), random legal
+    actions, and the share of the wall-clock the random policy took.
+
+    ``api="arrays"``: :meth:`step_arrays`, the policy drawn per agent kind in one array operation (as a vector
+    sampler's module acts on all agents of all copies at once); ``api="dicts"``: :meth:`step` with one dict per
+    copy and the per-agent draw of :func:`view_random_steps_per_s`. Needs ``model.target_layout: legal``.
+    """
+    from envs.warehouse.vector import WarehouseVectorHierarchy
+    from rllib_ext.warehouse.config import hierarchy_config
+
+    vec = WarehouseVectorHierarchy(config, hierarchy_config(model), num_envs)
+    rng = np.random.default_rng(0)
+    policy_s = 0.0
+    if api == "arrays":
+        batch = vec.reset_arrays(list(range(num_envs)))
+        w0, t0 = vec.total_warehouse_steps, time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            p0 = time.perf_counter()
+            actions = np.zeros(batch.size, dtype=np.int64)
+            for kind in batch.kinds.values():
+                mask = kind["obs"]["action_mask"]
+                actions[kind["rows"]] = np.argmax(rng.random(mask.shape) * mask, axis=1)
+            policy_s += time.perf_counter() - p0
+            batch = vec.step_arrays(actions)
+    elif api == "dicts":
+        obs = [vec.reset(k, seed=k)[0] for k in range(num_envs)]
+        w0, t0 = vec.total_warehouse_steps, time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            p0 = time.perf_counter()
+            actions = [{a: int(rng.choice(np.flatnonzero(o["action_mask"]))) for a, o in ob.items()} for ob in obs]
+            policy_s += time.perf_counter() - p0
+            for k, (o, _, term, trunc, _) in enumerate(vec.step(actions)):
+                obs[k] = vec.reset(k)[0] if term["__all__"] or trunc["__all__"] else o
+    else:
+        raise ValueError(f"api: {api!r} is not 'arrays' or 'dicts'")
+    dt = time.perf_counter() - t0
+    return {"warehouse_steps_per_s": (vec.total_warehouse_steps - w0) / dt, "policy_share": policy_s / dt}
+
+
 def cmd_throughput(args) -> None:
     import rllib_ext.training as tr
     from rllib_ext.experiment import load_experiment

@@ -10,6 +10,12 @@ measured one after the other:
   exploration on) with ``K`` env copies in the local runner;
 * ``train/<sampler>_k<K>``: whole ``Algorithm.train()`` iterations (sampling
   and the config's learner update);
+* ``vector_view_<api>_k<K>`` (with ``--vector-view K``): ``K`` views in lockstep
+  (``envs.warehouse.vector``, workers over slots), random legal actions, no
+  RLlib: ``arrays`` steps them with ``step_arrays`` and draws the actions of
+  each agent kind in one array operation, ``dicts`` with one action dict per
+  copy and ``view_random``'s per-agent draw; ``policy_share`` is the share of
+  the row's time spent drawing the random actions;
 * a row name ending in ``_legal`` (``vector_k8_legal``) runs with
   ``model.target_layout=legal`` (workers over slots of legal targets), and
   ``view_random_legal`` is the view row with it.
@@ -52,11 +58,19 @@ def main() -> None:
         "--iterations", type=int, default=3, help="train() iterations per training row (after one warm-up)"
     )
     parser.add_argument("--rows", nargs="*", default=[f"{s}_k{k}" for s, k in ROWS], help="e.g. rllib_k1 vector_k8")
+    parser.add_argument(
+        "--vector-view",
+        type=int,
+        nargs="*",
+        default=[],
+        metavar="K",
+        help="also time K warehouse views in lockstep (envs.warehouse.vector, slots), array and dict API",
+    )
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
 
     from results_page import emit  # benchmarks/ is on sys.path when run as a script
-    from warehouse_hsnac import core_fm_steps_per_s, view_random_steps_per_s
+    from warehouse_hsnac import core_fm_steps_per_s, vector_view_steps_per_s, view_random_steps_per_s
 
     import rllib_ext.training as tr
     from rllib_ext.experiment import load_experiment
@@ -65,7 +79,8 @@ def main() -> None:
     results: dict = {
         "config": args.config,
         "command": "benchmarks/warehouse_sampling.py "
-        + f"--config {args.config} --seconds {args.seconds:g} --iterations {args.iterations} --rows {' '.join(args.rows)}",
+        + f"--config {args.config} --seconds {args.seconds:g} --iterations {args.iterations} --rows {' '.join(args.rows)}"
+        + (f" --vector-view {' '.join(map(str, args.vector_view))}" if args.vector_view else ""),
         "cpus": os.cpu_count(),
         "machine": platform.machine(),
         "load_at_start": os.getloadavg()[0],
@@ -76,13 +91,22 @@ def main() -> None:
     rows["core_fm"] = {"warehouse_steps_per_s": core_fm_steps_per_s(experiment.env.config, args.seconds)}
     _, warehouse_steps = view_random_steps_per_s(experiment.env.config, experiment.sections["model"], args.seconds)
     rows["view_random"] = {"warehouse_steps_per_s": warehouse_steps}
-    if any(name.endswith("_legal") for name in args.rows):
+    if args.vector_view or any(name.endswith("_legal") for name in args.rows):
         from dataclasses import replace
 
         legal = replace(experiment.sections["model"], target_layout="legal")
         _, warehouse_steps = view_random_steps_per_s(experiment.env.config, legal, args.seconds)
         rows["view_random_legal"] = {"warehouse_steps_per_s": warehouse_steps}
-    print(json.dumps({k: rows[k] for k in rows if k.startswith(("core_fm", "view_random"))}), flush=True)
+    if args.vector_view:
+        from dataclasses import replace
+
+        legal = replace(experiment.sections["model"], target_layout="legal")
+        for k in args.vector_view:
+            for api in ("arrays", "dicts"):
+                rows[f"vector_view_{api}_k{k}"] = vector_view_steps_per_s(
+                    experiment.env.config, legal, args.seconds, k, api
+                )
+    print(json.dumps({k: rows[k] for k in rows if k.startswith(("core_fm", "view_random", "vector_view"))}), flush=True)
 
     for name in args.rows:
         base, layout = (
@@ -119,8 +143,8 @@ def main() -> None:
 
     ratios = {
         f"{view}/core_fm": rows[view]["warehouse_steps_per_s"] / rows["core_fm"]["warehouse_steps_per_s"]
-        for view in ("view_random", "view_random_legal")
-        if view in rows
+        for view in rows
+        if view.startswith(("view_random", "vector_view"))
     }
     for kind in ("sample", "train"):
         ref = rows.get(f"{kind}/rllib_k1")

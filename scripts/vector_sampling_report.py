@@ -239,14 +239,20 @@ def _warehouse_tables() -> list[str]:
     for path in sorted(DATA.glob("warehouse_run*.json")):
         d = json.loads(path.read_text())
         rows = d["rows"]
-        out += _run_table(path, d, ["row", "warehouse steps / s", "env steps / s", "s per training iteration"])
+        columns = ["row", "warehouse steps / s", "env steps / s", "s per training iteration"]
+        shares = any("policy_share" in row for row in rows.values())
+        out += _run_table(path, d, columns + (["random policy's share of the time"] if shares else []))
         for key, row in rows.items():
             env = row.get("env_steps_per_s")
             per_it = row.get("seconds_per_iteration")
-            out.append(
+            share = row.get("policy_share")
+            line = (
                 f"| {key} | {row['warehouse_steps_per_s']:.1f} | {'' if env is None else f'{env:.1f}'} | "
                 f"{'' if per_it is None else f'{per_it:.1f}'} |"
             )
+            if shares:
+                line += f" {'' if share is None else f'{share:.0%}'} |"
+            out.append(line)
         out += ["", "| ratio | value |", "|---|---|"] + [f"| {k} | {v:.2f}x |" for k, v in d["ratios"].items()] + [""]
     for path in sorted(DATA.glob("minibatches_run*.json")):
         d = json.loads(path.read_text())

@@ -47,6 +47,7 @@ from envs.warehouse.hierarchy import (
     make_hierarchy,
 )
 from envs.warehouse.layout import CoordinateIndex, Layout, LayoutSpec, PathTables, build_layout, shortest_path_tables
+from envs.warehouse.vector import DecisionBatch, WarehouseVectorHierarchy
 
 CONFIG_CLASS = WarehouseConfig
 BASELINES = tuple(HEURISTICS) + ("follow_me", "pick_dont_move")
@@ -89,6 +90,8 @@ __all__ = [
     "layout_and_tables",
     "HierarchyConfig",
     "WarehouseHierarchy",
+    "WarehouseVectorHierarchy",
+    "DecisionBatch",
     "HierarchyParallelEnv",
     "make_hierarchy",
     "hierarchy_parallel_env",

@@ -195,6 +195,7 @@ class WarehouseHierarchy:
         self.S = f.S
         self.observation_spaces, self.action_spaces = self._build_spaces()
         self._index = {a: i for i, a in enumerate(self.workers)} | {m: i for i, m in enumerate(self.managers)}
+        self._num_actions = {a: int(sp.n) for a, sp in self.action_spaces.items()}
         self._seed_rng = np.random.default_rng()
         self._last_seen = dict.fromkeys(self.possible_agents, 0)
         self.sectors = np.full(core.W, -1, dtype=np.int64)
@@ -311,10 +312,15 @@ class WarehouseHierarchy:
             name = names[i]
             if name not in action_dict:
                 raise ValueError(f"actions: {name!r} is in the observation dict but has no action")
-            value = np.asarray(action_dict[name])
-            if value.shape != () or not np.issubdtype(value.dtype, np.integer):
-                raise ValueError(f"{name}: action {action_dict[name]!r} is not an integer")
-            a, n = int(value), int(self.action_spaces[name].n)
+            value = action_dict[name]
+            if type(value) is int or isinstance(value, np.integer):  # the common case, without an array
+                a = int(value)
+            else:
+                value = np.asarray(value)
+                if value.shape != () or not np.issubdtype(value.dtype, np.integer):
+                    raise ValueError(f"{name}: action {action_dict[name]!r} is not an integer")
+                a = int(value)
+            n = self._num_actions[name]
             if not 0 <= a < n:
                 raise ValueError(f"{name}: action {a} is outside Discrete({n})")
             out.append(a)
@@ -329,13 +335,16 @@ class WarehouseHierarchy:
         return self._worker_obs(None)
 
     def _manager_step(self, action_dict):
-        for i, s in zip(self.pending, self._chosen(action_dict, self.managers)):
-            self.sectors[i] = s
-        self.phase = "worker"
+        self._apply_manager(self._decode(action_dict))
         obs, infos = self._worker_obs(self.sectors)
         return obs, {}, {"__all__": False}, {"__all__": False}, infos
 
-    def _worker_step(self, action_dict):
+    def _decode(self, action_dict) -> np.ndarray:
+        """The pending workers' decisions in ``action_dict``, checked (ValueError naming the agent; nothing
+        changes): their heads' sectors in the manager phase, their target location ids in the worker phase
+        (the ``[W]`` array the core steps with, ``-1`` for the others)."""
+        if self.phase == "manager":
+            return np.asarray(self._chosen(action_dict, self.managers), dtype=np.int64)
         core = self.core
         targets = np.full(core.W, -1, dtype=np.int64)
         chosen = self._chosen(action_dict, self.workers)
@@ -349,6 +358,39 @@ class WarehouseHierarchy:
                     )
                 chosen[k] = int(slots[a])
         targets[self.pending] = chosen
+        return targets
+
+    def _apply_manager(self, sectors: np.ndarray) -> None:
+        """The state half of a manager env step: record the heads' decoded sectors (:meth:`_decode`)."""
+        self.sectors[self.pending] = sectors
+        self.phase = "worker"
+
+    def _worker_step(self, action_dict):
+        out_rewards = self._apply_worker(self._decode(action_dict))
+        if self.core.done:
+            return self._final(out_rewards)
+        obs, infos = self._decision_obs()
+        return obs, out_rewards, {"__all__": False}, {"__all__": False}, infos
+
+    def _apply_worker(self, targets: np.ndarray) -> dict[str, float]:
+        """The state half of a worker env step: step the core with the decoded ``targets``
+        (:meth:`_decode`) and past the warehouse steps nobody decides in, and set ``pending`` to the next
+        deciders (unless the episode ended). Returns the env step's rewards; the caller builds the
+        observations (:meth:`_decision_obs` or :meth:`_final`)."""
+        return self._reward_dict(self._advance(targets))
+
+    def _reward_dict(self, rewards: np.ndarray) -> dict[str, float]:
+        """The env step's reward dict from the workers' ``[W]`` rewards (managers' as ``manager_reward`` says)."""
+        out_rewards = {w: float(rewards[i]) for i, w in enumerate(self.workers)}
+        if self.hierarchical:
+            total = float(rewards.sum())
+            for i, m in enumerate(self.managers):
+                out_rewards[m] = total if self.config.manager_reward == "sum" else float(rewards[i])
+        return out_rewards
+
+    def _advance(self, targets: np.ndarray) -> np.ndarray:
+        """:meth:`_apply_worker` with the rewards as the ``[W]`` workers' array (float64)."""
+        core = self.core
         offset = self.config.reward_offset
         rewards = core.step(targets).astype(np.float64) + offset
         self.warehouse_steps += 1
@@ -358,16 +400,9 @@ class WarehouseHierarchy:
             rewards += core.step(np.full(core.W, -1, dtype=np.int64)) + offset
             self.warehouse_steps += 1
             self.total_warehouse_steps += 1
-        out_rewards = {w: float(rewards[i]) for i, w in enumerate(self.workers)}
-        if self.hierarchical:
-            total = float(rewards.sum())
-            for i, m in enumerate(self.managers):
-                out_rewards[m] = total if self.config.manager_reward == "sum" else float(rewards[i])
-        if core.done:
-            return self._final(out_rewards)
-        self.pending = np.flatnonzero(core.needs_decision())
-        obs, infos = self._decision_obs()
-        return obs, out_rewards, {"__all__": False}, {"__all__": False}, infos
+        if not core.done:
+            self.pending = np.flatnonzero(core.needs_decision())
+        return rewards
 
     def _final(self, rewards):
         core = self.core
