@@ -10,7 +10,9 @@ the weight sync, remote actors, metrics, checkpoints and Tune, and replaces
 the loop:
 
 * the copies are the sub-envs RLlib builds (``num_envs_per_env_runner``), stepped
-  directly through their dict API;
+  directly through their dict API, or all at once where their class offers
+  ``step_many(envs, actions)`` (a static method returning each copy's ``step``
+  tuple; the warehouse's builds every copy's observations in one pass);
 * each step, the observations of every acting agent of every copy are stacked
   per module (leaf by leaf for ``Dict`` observations) and run through that
   module's ``forward_exploration`` / ``forward_inference`` once; actions are
@@ -169,6 +171,9 @@ class MultiAgentVectorEnvRunner(MultiAgentEnvRunner):
                 )
         self._copies = [env.unwrapped for env in self.env.unwrapped.envs]
         first = self._copies[0]
+        self._step_many = getattr(type(first), "step_many", None)
+        if any(type(env) is not type(first) for env in self._copies):
+            self._step_many = None
         self._obs_spaces = {a: first.get_observation_space(a) for a in first.possible_agents}
         self._act_spaces = {a: first.get_action_space(a) for a in first.possible_agents}
         self._episode_start_wanted = bool(self.config.callbacks_on_episode_start) or any(
@@ -447,12 +452,17 @@ class MultiAgentVectorEnvRunner(MultiAgentEnvRunner):
                 return episodes >= max_episodes
             return (agent_steps if by_agent else env_steps) >= num_timesteps
 
+        step_many = self._step_many
         while not enough():
             actions = self._act(explore)
+            # A sub-env class may step all its copies in one call (``step_many(envs, actions)``, the same
+            # tuples as each copy's step); copies past an episode budget reached mid-loop are then stepped
+            # but not recorded (they are all reset before the next sample, as num_episodes requires).
+            results = step_many(self._copies, actions) if step_many is not None else None
             for k, env in enumerate(self._copies):
                 if episodes >= max_episodes:
                     break
-                result = env.step(actions[k])
+                result = results[k] if results is not None else env.step(actions[k])
                 modules = self._chunks[k].modules
                 ended = self._record(k, *result)
                 for agent in result[0]:

@@ -86,11 +86,17 @@ class DecisionBatch:
 class WarehouseVectorHierarchy:
     """``num_envs`` warehouse views in lockstep: per-copy dicts (:meth:`step`) or arrays (:meth:`step_arrays`)."""
 
-    def __init__(self, warehouse: WarehouseConfig | None, config: HierarchyConfig | None, num_envs: int):
+    def __init__(
+        self,
+        warehouse: WarehouseConfig | None,
+        config: HierarchyConfig | None,
+        num_envs: int,
+        views: list[WarehouseHierarchy] | None = None,
+    ):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs: {num_envs!r} must be an integer >= 1")
         self.num_envs = int(num_envs)
-        self.envs = [WarehouseHierarchy(warehouse, config) for _ in range(self.num_envs)]
+        self.envs = views if views is not None else [WarehouseHierarchy(warehouse, config) for _ in range(num_envs)]
         e = self.envs[0]
         self.config, self.hierarchical = e.config, e.hierarchical
         self.batched = e.legal_layout
@@ -107,6 +113,18 @@ class WarehouseVectorHierarchy:
         self._point: tuple[tuple, dict[str, Any]] | None = None
         self._batch: DecisionBatch | None = None
         self._mode: str | None = None
+
+    @classmethod
+    def of(cls, views: list[WarehouseHierarchy]) -> WarehouseVectorHierarchy:
+        """A vector view over existing views (their state, seeds and episodes stay theirs): all of one
+        warehouse and one hierarchy config, else ``ValueError``."""
+        if not views:
+            raise ValueError("views: need at least one WarehouseHierarchy")
+        first = views[0]
+        for k, v in enumerate(views):
+            if v.warehouse != first.warehouse or v.config != first.config:
+                raise ValueError(f"views[{k}]: its warehouse or hierarchy config differs from views[0]'s")
+        return cls(first.warehouse, first.config, len(views), views=list(views))
 
     # ------------------------------------------------------------------ api
     @property

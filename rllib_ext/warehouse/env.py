@@ -75,6 +75,7 @@ class WarehouseMultiAgentEnv(MultiAgentEnv):
         elif model is not None and hierarchy_config(model) != hierarchy:
             raise ConfigError("hierarchy: differs from the env half of the given model section")
         self.view = WarehouseHierarchy(warehouse, hierarchy)
+        self._vector: Any = None  # the WarehouseVectorHierarchy of step_many, over this env and its siblings
         self.possible_agents = list(self.view.possible_agents)
         self.agents = list(self.view.agents)
         self.observation_spaces = self.view.observation_spaces
@@ -88,6 +89,22 @@ class WarehouseMultiAgentEnv(MultiAgentEnv):
     def step(self, action_dict: dict[str, Any]):
         out = self.view.step(action_dict)
         self.agents = list(self.view.agents)
+        return out
+
+    @staticmethod
+    def step_many(envs: list[WarehouseMultiAgentEnv], actions: list[dict[str, Any]]) -> list[tuple]:
+        """``[env.step(a) for env, a in zip(envs, actions)]``, with the copies' observations built in one pass
+        (``envs.warehouse.vector``; the same tuples, tested). The vector sampler calls it when its sub-envs
+        offer it."""
+        from envs.warehouse.vector import WarehouseVectorHierarchy
+
+        views = [e.view for e in envs]
+        vec = envs[0]._vector
+        if vec is None or vec.envs != views:
+            vec = envs[0]._vector = WarehouseVectorHierarchy.of(views)
+        out = vec.step(actions)
+        for e in envs:
+            e.agents = list(e.view.agents)
         return out
 
     # ------------------------------------------------------ the view's state

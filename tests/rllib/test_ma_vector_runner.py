@@ -39,7 +39,10 @@ def _algo(sampler: str, extra: list[str], num_envs: int = 1):
     return tr.build_algorithm_config(experiment).build_algo()
 
 
-@pytest.fixture(scope="module", params=[[], FEATURES], ids=["plain", "features+smdp"])
+SLOTS = ["model.target_layout=legal", *FEATURES]
+
+
+@pytest.fixture(scope="module", params=[[], FEATURES, SLOTS], ids=["plain", "features+smdp", "slots+features+smdp"])
 def pair(request):
     stock, vector = _algo("rllib", request.param), _algo("vector", request.param)
     try:
@@ -198,3 +201,27 @@ def test_vector_sampler_runs_in_a_remote_env_runner_with_the_learners_weights():
     assert synced and synced <= set(learned)
     for key in synced:
         np.testing.assert_array_equal(remote[key], learned[key], err_msg=key)
+
+
+def test_step_many_gives_the_episodes_of_stepping_each_copy():
+    """The warehouse's step_many (every copy's observations built in one pass) against the runner stepping each
+    copy alone: three copies, greedy, the same weights and seeds, across cuts and episode ends."""
+    batched, alone = _algo("vector", SLOTS, num_envs=3), _algo("vector", SLOTS, num_envs=3)
+    try:
+        rb, ra = batched.env_runner_group.local_env_runner, alone.env_runner_group.local_env_runner
+        assert rb._step_many is not None
+        ra._step_many = None
+        ra.module.set_state(rb.module.get_state())
+        finished = 0
+        for _ in range(8):
+            a = rb.sample(num_timesteps=60, explore=False)
+            b = ra.sample(num_timesteps=60, explore=False)
+            assert len(a) == len(b)
+            for ea, eb in zip(a, b):
+                _assert_same_chunk(ea, eb)
+                finished += int(ea.is_done)
+        assert finished >= 2
+        assert [e.view.total_warehouse_steps for e in rb._copies] == [e.view.total_warehouse_steps for e in ra._copies]
+    finally:
+        batched.stop()
+        alone.stop()
