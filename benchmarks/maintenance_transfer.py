@@ -544,30 +544,39 @@ def summary_rows(raw: dict, labels: list[str], names: list[str]) -> list[str]:
     one), and for each graph-actor row the share of the gap between the local actor trained on the
     same network and that reference which the graph actor closes: ``(graph - local) / (target - local)``
     on seed-mean availability (- where there is no reference or no gap)."""
-    lines = [
-        "| trained on the column's network (the target-trained reference) | "
-        + " | ".join(f"{seed_mean(raw, n, n):.4f}" if n in labels else "–" for n in names)
-        + " |"
-    ]
+    # The references: the row trained on each network ("tree-100"), and where there is one its rerun
+    # after the vector sampler stopped bootstrapping at the time limit ("tree-100+t", 2026-12-24).
+    suffixes = [""] + (["+t"] if any(f"{n}+t" in labels for n in names) else [])
+    lines = []
+    for suffix in suffixes:
+        what = "the target-trained reference" + (", rerun after the time-limit fix (+t)" if suffix else "")
+        lines.append(
+            f"| trained on the column's network ({what}) | "
+            + " | ".join(f"{seed_mean(raw, n + suffix, n):.4f}" if n + suffix in labels else "–" for n in names)
+            + " |"
+        )
     for label in labels:
         if not any(t.get("actor") == "graph" for t in raw["trials"] if t["row"] == label):
             continue
         local = network_of(label)
         if local not in labels:
             continue
-        cells = []
-        for n in names:
-            if n not in labels or n == local:
-                cells.append("–")
-                continue
-            gap = seed_mean(raw, n, n) - seed_mean(raw, local, n)
-            cells.append(
-                f"{(seed_mean(raw, label, n) - seed_mean(raw, local, n)) / gap:+.2f}" if gap > 0 else "– (no gap)"
+        for suffix in suffixes:
+            cells = []
+            for n in names:
+                ref = n + suffix
+                if ref not in labels or n == local:
+                    cells.append("–")
+                    continue
+                gap = seed_mean(raw, ref, n) - seed_mean(raw, local, n)
+                cells.append(
+                    f"{(seed_mean(raw, label, n) - seed_mean(raw, local, n)) / gap:+.2f}" if gap > 0 else "– (no gap)"
+                )
+            what = "target-trained reference" + (" rerun after the time-limit fix" if suffix else "")
+            lines.append(
+                f"| {row_title(raw, label)}: share of the gap from the local actor trained on {local} to the "
+                f"{what} that it closes | " + " | ".join(cells) + " |"
             )
-        lines.append(
-            f"| {row_title(raw, label)}: share of the gap from the local actor trained on {local} to the "
-            f"target-trained reference that it closes | " + " | ".join(cells) + " |"
-        )
     return lines
 
 

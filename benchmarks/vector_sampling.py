@@ -96,7 +96,10 @@ def plain_torch(
     torch.manual_seed(seed)
     exp = experiment(batch, num_envs, "vector", "per_agent", minibatch_agent_steps)
     algo, _, _ = tr.sections(exp)
-    venv = MaintenanceVectorEnv(MaintenanceConfig(topology="star"), num_envs, reward_scale=1 / N_ASSETS)
+    # episodes end terminated at the time limit, as the vector sampler's per-agent semantics end them
+    venv = MaintenanceVectorEnv(
+        MaintenanceConfig(topology="star"), num_envs, reward_scale=1 / N_ASSETS, time_limit_terminates=True
+    )
     space = venv.single_observation_space
     module = JointMaintenanceActorCritic(
         observation_space=space,
@@ -118,6 +121,7 @@ def plain_torch(
         act_buf = np.zeros((steps_per_env, num_envs, N_ASSETS), np.int64)
         rew_buf = np.zeros((steps_per_env, num_envs), np.float32)
         end_buf = np.zeros((steps_per_env, num_envs), bool)
+        term_buf = np.zeros((steps_per_env, num_envs), np.float32)
         last_buf = np.zeros((steps_per_env, num_envs, *space.shape), np.float32)
         obs_buf[0] = venv.obs
         for t in range(steps_per_env):
@@ -127,13 +131,15 @@ def plain_torch(
                 ]
                 actions = torch.distributions.Categorical(logits=logits.reshape(num_envs, N_ASSETS, -1)).sample()
             act_buf[t] = actions.numpy()
-            obs, rewards, _, truncated, _ = venv.step(act_buf[t])
-            rew_buf[t], end_buf[t], last_buf[t] = rewards, truncated, obs
-            for k in np.flatnonzero(truncated):
+            obs, rewards, terminated, truncated, _ = venv.step(act_buf[t])
+            ended = terminated | truncated
+            rew_buf[t], end_buf[t], term_buf[t], last_buf[t] = rewards, ended, terminated, obs
+            for k in np.flatnonzero(ended):
                 venv.reset_one(int(k))
             obs_buf[t + 1] = venv.obs
         done_steps += steps_per_env * num_envs
-        # GAE with lambda 0: A = r + gamma V(s') - V(s); a truncated episode bootstraps from its final obs
+        # GAE with lambda 0: A = r + gamma V(s') - V(s); no bootstrap after a terminated end, a truncated one
+        # (none here) would bootstrap from its final obs
         flat_obs = torch.from_numpy(obs_buf[:-1].reshape(-1, *space.shape))
         with torch.no_grad():
             values = module.compute_values({Columns.OBS: flat_obs}).reshape(steps_per_env, num_envs)
@@ -141,7 +147,7 @@ def plain_torch(
             next_values = module.compute_values(
                 {Columns.OBS: torch.from_numpy(next_obs.reshape(-1, *space.shape))}
             ).reshape(steps_per_env, num_envs)
-        targets = torch.from_numpy(rew_buf) + algo.gamma * next_values
+        targets = torch.from_numpy(rew_buf) + algo.gamma * next_values * (1.0 - torch.from_numpy(term_buf))
         advantages = targets - values
         advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-4)
         flat_act = torch.from_numpy(act_buf.reshape(-1, N_ASSETS))
