@@ -16,6 +16,9 @@ measured one after the other:
   each agent kind in one array operation, ``dicts`` with one action dict per
   copy and ``view_random``'s per-agent draw; ``policy_share`` is the share of
   the row's time spent drawing the random actions;
+* a row name ending in ``_percopy`` (``vector_k8_legal_percopy``) is the vector
+  sampler stepping each copy through its own dict API, without the env's
+  ``step_many`` (the warehouse path before ``envs.warehouse.vector``);
 * a row name ending in ``_legal`` (``vector_k8_legal``) runs with
   ``model.target_layout=legal`` (workers over slots of legal targets), and
   ``view_random_legal`` is the view row with it.
@@ -91,7 +94,7 @@ def main() -> None:
     rows["core_fm"] = {"warehouse_steps_per_s": core_fm_steps_per_s(experiment.env.config, args.seconds)}
     _, warehouse_steps = view_random_steps_per_s(experiment.env.config, experiment.sections["model"], args.seconds)
     rows["view_random"] = {"warehouse_steps_per_s": warehouse_steps}
-    if args.vector_view or any(name.endswith("_legal") for name in args.rows):
+    if args.vector_view or any("_legal" in name for name in args.rows):
         from dataclasses import replace
 
         legal = replace(experiment.sections["model"], target_layout="legal")
@@ -109,8 +112,10 @@ def main() -> None:
     print(json.dumps({k: rows[k] for k in rows if k.startswith(("core_fm", "view_random", "vector_view"))}), flush=True)
 
     for name in args.rows:
+        per_copy = name.endswith("_percopy")  # the vector sampler stepping each copy alone (no step_many)
+        base = name[: -len("_percopy")] if per_copy else name
         base, layout = (
-            (name[: -len("_legal")], ["model.target_layout=legal"]) if name.endswith("_legal") else (name, [])
+            (base[: -len("_legal")], ["model.target_layout=legal"]) if base.endswith("_legal") else (base, [])
         )
         sampler, k = base.rsplit("_k", 1)
         exp = load_experiment(
@@ -119,6 +124,8 @@ def main() -> None:
         algo = tr.build_algorithm_config(exp).build_algo()
         try:
             runner = algo.env_runner_group.local_env_runner
+            if per_copy:
+                runner._step_many = None
             runner.sample(num_timesteps=200)  # warm-up
             w0, n, t0 = _warehouse_steps(algo), 0, time.perf_counter()
             while time.perf_counter() - t0 < args.seconds:
