@@ -98,6 +98,17 @@ SWEEPS: dict[str, tuple[str, list[str], str | None]] = {
     "table36_3000_t": ("table36_3000.yaml", [], "ours_t"),
     "table36_3000_comm_t": ("table36_3000_comm.yaml", [], "ours_t"),
     "table36_3000_thesis_comm_t": ("table36_3000_thesis_comm.yaml", [], "thesis_t"),
+    # The thesis setup on the star at twice the thesis's budget (6,000 episodes; 2026-12-24): its 3,000-episode
+    # star curves were still rising (convMAAC and MAAC, the critics that fell short there)
+    "thesis_star_6000_t": (
+        "table36_3000_thesis.yaml",
+        ["--set", "training.iterations=1500"]
+        + [
+            "--set",
+            "tune.grid={model.critic: [convmaac, maac], env.config.topology: [star], training.seed: [0, 1, 2]}",
+        ],
+        None,
+    ),
 }
 #: The vector-sampler sweeps run before commit f2a783a: their episodes bootstrapped the last step from the
 #: critic at the time limit, where the per-agent view's (and later sweeps') end terminated.

@@ -208,3 +208,18 @@ def test_array_api_checks_actions_naming_the_copy_and_agent_and_moves_nothing():
     dense = WarehouseVectorHierarchy(wh.WarehouseConfig(**SHORT), HierarchyConfig(), 2)
     with pytest.raises(ValueError, match="target_layout"):
         dense.reset_arrays()
+
+
+def test_a_vector_view_over_existing_views_keeps_them_and_refuses_mixed_configs():
+    warehouse = wh.WarehouseConfig(**SHORT)
+    legal = HierarchyConfig(hierarchy="snac", target_layout="legal")
+    views = [WarehouseHierarchy(warehouse, legal) for _ in range(2)]
+    vec = WarehouseVectorHierarchy.of(views)
+    assert vec.envs == views and vec.num_envs == 2
+    obs = [v.reset(seed=k)[0] for k, v in enumerate(views)]  # reset through the views themselves
+    vec.step([random_actions(o, np.random.default_rng(0)) for o in obs])
+    assert all(v.core.t > 0 for v in views)
+    with pytest.raises(ValueError, match=r"views\[1\]: its warehouse or hierarchy config differs"):
+        WarehouseVectorHierarchy.of([views[0], WarehouseHierarchy(warehouse, HierarchyConfig(target_layout="legal"))])
+    with pytest.raises(ValueError, match="at least one"):
+        WarehouseVectorHierarchy.of([])
