@@ -109,6 +109,12 @@ SWEEPS: dict[str, tuple[str, list[str], str | None]] = {
         ],
         None,
     ),
+    "thesis_comm_star_6000_t": (
+        "table36_3000_thesis_comm.yaml",
+        ["--set", "training.iterations=1500"]
+        + ["--set", "tune.grid={model.critic: [maac], env.config.topology: [star], training.seed: [0, 1, 2]}"],
+        None,
+    ),
 }
 #: The vector-sampler sweeps run before commit f2a783a: their episodes bootstrapped the last step from the
 #: critic at the time limit, where the per-agent view's (and later sweeps') end terminated.
