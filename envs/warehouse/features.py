@@ -50,6 +50,38 @@ def _picker_columns(d_me, here, waiting, heading, meet, others_there, requested)
     return np.stack(cols, axis=-1)
 
 
+def core_state(cores: list[WarehouseCore]) -> dict[str, np.ndarray]:
+    """The state of ``cores`` (one layout) that the observations read, each array stacked on a leading axis."""
+    return {
+        "t": np.array([c.t for c in cores]),
+        "target": np.stack([c.target for c in cores]),
+        "node": np.stack([c.node for c in cores]),
+        "hold": np.stack([c.hold for c in cores]),
+        "need": np.stack([c.need for c in cores]),
+        "items": np.stack([c.order_items for c in cores]),
+        "order_id": np.stack([c.order_id for c in cores]),
+        "remaining": np.stack([c.remaining for c in cores]),
+    }
+
+
+def reduce_by_sector(key: np.ndarray, vals: np.ndarray, is_agv: np.ndarray, S: int) -> np.ndarray:
+    """``[rows, S, SECTOR_FEATURES]``: :meth:`WarehouseFeatures.sector_features` of each row from its (row,
+    legal target) pairs, keyed ``row * S + sector`` with the pairs' action features ``vals``; ``is_agv``
+    per row. The pairs are sorted so each key is one run, and each run reduced with ``reduceat``."""
+    k = ACTION_FEATURES
+    order = np.argsort(key, kind="stable")
+    key, vals = key[order], vals[order]
+    res = np.zeros((is_agv.size * S, SECTOR_FEATURES), dtype=np.float32)
+    res[:, 0] = np.repeat(is_agv, S).astype(np.float32)
+    if key.size:
+        starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+        runs = key[starts]
+        res[runs, 1] = np.diff(np.r_[starts, key.size]) / 10.0
+        res[runs, 2 : 2 + k] = np.minimum.reduceat(vals, starts, axis=0)
+        res[runs, 2 + k :] = np.maximum.reduceat(vals, starts, axis=0)
+    return res.reshape(is_agv.size, S, SECTOR_FEATURES)
+
+
 class WarehouseFeatures:
     """Static per-layout data and the vectorised feature builders (coordinates, not ids)."""
 
@@ -74,19 +106,27 @@ class WarehouseFeatures:
 
     def common(self) -> dict[str, np.ndarray]:
         """The pieces every observation of one decision point shares (computed once per point)."""
+        return {k: v[0] for k, v in self.common_many(core_state([self.core])).items()}
+
+    def common_many(self, state: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """:meth:`common` of several warehouses of this layout at once, each piece with a leading warehouse
+        axis; ``state``: :func:`core_state` of their cores."""
+        T, N = state["target"], state["node"]
         core = self.core
-        cur, tgt = core.current_locations(), core.target_locations()
-        lines = core.open_lines()
+        cur = core.location_of_node[N]
+        tgt = np.where(T >= 0, T, cur)
+        need = state["need"]
+        lines = np.where(need, state["items"], -1)
         valid = lines >= 0
         line_xy = np.where(valid[..., None], self.xy[np.maximum(lines, 0)], 0.0)
         return {
-            "frac": np.array([min(core.t / core.config.max_steps, 1.0)], dtype=np.float32),
+            "frac": np.minimum(state["t"] / core.config.max_steps, 1.0).astype(np.float32)[:, None],
             "cur": cur,
-            "pos": np.concatenate([self.xy[cur], self.xy[tgt]], axis=1).ravel(),
-            "moving": (core.target >= 0).astype(np.float32),
-            "busy": (core.hold > 0).astype(np.float32),
-            "lines": np.concatenate([line_xy, valid[..., None]], axis=2).astype(np.float32),  # [V, M, 3]
-            "complete": core.order_complete().astype(np.float32),
+            "pos": np.concatenate([self.xy[cur], self.xy[tgt]], axis=2).reshape(len(T), -1),
+            "moving": (T >= 0).astype(np.float32),
+            "busy": (state["hold"] > 0).astype(np.float32),
+            "lines": np.concatenate([line_xy, valid[..., None]], axis=3).astype(np.float32),  # [n, V, M, 3]
+            "complete": ((state["order_id"] >= 0) & ~need.any(axis=2)).astype(np.float32),
         }
 
     def global_obs(self, c: dict[str, np.ndarray], deciding: np.ndarray) -> np.ndarray:
@@ -131,9 +171,31 @@ class WarehouseFeatures:
     def worker_obs_many(self, c: dict[str, np.ndarray], which: np.ndarray, sectors: np.ndarray) -> np.ndarray:
         """``[n, dim]``: :meth:`worker_obs` of the workers ``which`` (all AGVs or all pickers), assigned sectors
         ``sectors`` (``-1``: none), in a few array operations (the same numbers, tested)."""
+        which = np.asarray(which, dtype=np.int64)
+        n = len(which)
+
+        def rows(x: np.ndarray) -> np.ndarray:
+            return np.broadcast_to(x, (n, *x.shape))
+
+        return self.worker_obs_rows(
+            which, sectors, c["cur"][which], rows(c["lines"]), rows(c["complete"]), rows(c["pos"]), rows(c["moving"])
+        )
+
+    def worker_obs_rows(
+        self,
+        which: np.ndarray,
+        sectors: np.ndarray,
+        cur: np.ndarray,
+        lines: np.ndarray,
+        complete: np.ndarray,
+        pos: np.ndarray,
+        moving: np.ndarray,
+    ) -> np.ndarray:
+        """:meth:`worker_obs_many` from per-row pieces of :meth:`common` (each row its worker's warehouse:
+        ``cur`` its location ``[n]``, ``lines [n, V, M, 3]``, ``complete [n, V]``, ``pos [n, 4W]``,
+        ``moving [n, W]``), so the rows may come from several warehouses of one layout."""
         core = self.core
         V, n = core.V, len(which)
-        which = np.asarray(which, dtype=np.int64)
         agv = bool(which[0] < V)
         sec = np.zeros((n, self.S), dtype=np.float32)
         has = sectors >= 0
@@ -141,18 +203,11 @@ class WarehouseFeatures:
         ident = np.zeros((n, V if agv else core.P), dtype=np.float32)
         ident[np.arange(n), which if agv else which - V] = 1.0
         if agv:
-            own = [c["lines"][which].reshape(n, -1), c["complete"][which, None]]
+            r = np.arange(n)
+            own = [lines[r, which].reshape(n, -1), complete[r, which][:, None]]
         else:
-            own = [np.broadcast_to(c["lines"].ravel(), (n, c["lines"].size)), np.broadcast_to(c["complete"], (n, V))]
-        blocks = [
-            np.full((n, 1), 1.0 if agv else 0.0, dtype=np.float32),
-            ident,
-            self.xy[c["cur"][which]],
-            *own,
-            np.broadcast_to(c["pos"], (n, c["pos"].size)),
-            np.broadcast_to(c["moving"], (n, c["moving"].size)),
-            sec,
-        ]
+            own = [lines.reshape(n, -1), complete]
+        blocks = [np.full((n, 1), 1.0 if agv else 0.0, dtype=np.float32), ident, self.xy[cur], *own, pos, moving, sec]
         return np.concatenate(blocks, axis=1).astype(np.float32)
 
     def _requests(self, tgt: np.ndarray, A: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -305,33 +360,62 @@ class WarehouseFeatures:
         the thesis preset. Every ``targets[k]`` must be below that worker's
         ``max_target``.
         """
+        workers = np.asarray(workers, dtype=np.int64)
+        one = {"cur": c["cur"][None], "complete": c["complete"][None]}
+        return self.pair_features(
+            core_state([self.core]), one, np.zeros(workers.size, dtype=np.int64), workers, targets
+        )
+
+    def pair_features(
+        self,
+        state: dict[str, np.ndarray],
+        c: dict[str, np.ndarray],
+        copies: np.ndarray,
+        workers: np.ndarray,
+        targets: np.ndarray,
+    ) -> np.ndarray:
+        """:meth:`action_features_pairs` over several warehouses of this layout: ``state`` is their
+        :func:`core_state`, ``c`` their :meth:`common_many` (``cur`` and ``complete`` are read), and pair
+        ``k`` is worker ``workers[k]`` of warehouse ``copies[k]`` at ``targets[k]``."""
         core = self.core
         V, scale = core.V, self.dist_scale
-        workers = np.asarray(workers, dtype=np.int64)
-        targets = np.asarray(targets, dtype=np.int64)
-        out = np.zeros((workers.size, ACTION_FEATURES), dtype=np.float32)
-        if not workers.size:
+        cc = np.asarray(copies, dtype=np.int64)
+        w = np.asarray(workers, dtype=np.int64)
+        a = np.asarray(targets, dtype=np.int64)
+        out = np.zeros((a.size, ACTION_FEATURES), dtype=np.float32)
+        if not a.size:
             return out
-        tgt = np.where(core.target >= 0, core.target, c["cur"])
-        d_me = core.dist[core.node[workers], targets].astype(np.float32) / scale
-        here = (c["cur"][workers] == targets).astype(np.float32)
-        agv = workers < V
+        cur, N, T = c["cur"], state["node"], state["target"]
+        need, items = state["need"], state["items"]
+        tgt = np.where(T >= 0, T, cur)
+        d_me = core.dist[N[cc, w], a].astype(np.float32) / scale
+        here = (cur[cc, w] == a).astype(np.float32)
+        agv = w < V
         if agv.any():
-            w, a = workers[agv], targets[agv]
-            open_ = (core.open_lines()[w] == a[:, None]).any(axis=1).astype(np.float32)
-            station = (np.isin(a, self.core.layout.stations) & (c["complete"][w] != 0)).astype(np.float32)
-            picker_eta = core.dist[np.ix_(core.node[V:], a)].min(axis=0).astype(np.float32) / scale
-            pickers_there = (tgt[V:][None, :] == a[:, None]).sum(axis=1).astype(np.float32)
+            c2, w2, a2 = cc[agv], w[agv], a[agv]
+            open_ = (np.where(need[c2, w2], items[c2, w2], -1) == a2[:, None]).any(axis=1).astype(np.float32)
+            station = (np.isin(a2, core.layout.stations) & (c["complete"][c2, w2] != 0)).astype(np.float32)
+            picker_eta = core.dist[N[c2, V:], a2[:, None]].min(axis=1).astype(np.float32) / scale
+            pickers_there = (tgt[c2, V:] == a2[:, None]).sum(axis=1).astype(np.float32)
             out[agv] = _agv_columns(d_me[agv], here[agv], open_, station, picker_eta, pickers_there)
         picker = ~agv
         if picker.any():
-            w, a = workers[picker], targets[picker]
-            waiting, heading, eta = self._requests(tgt, core.n_items)
-            wa, he, et = waiting[a], heading[a], eta[a]
+            c2, w2, a2 = cc[picker], w[picker], a[picker]
+            # AGVs requesting a pick at their target (or resting place): what _requests counts, per pair
+            tv = tgt[:, :V]
+            requesting = (tv < core.n_items) & (need & (items == tv[..., None])).any(axis=2)  # [copies, V]
+            at_rest = T[:, :V] < 0
+            remaining = (state["remaining"][:, :V] / scale).astype(np.float32)
+            there = (tv[c2] == a2[:, None]) & requesting[c2]  # [n, V]
+            resting = at_rest[c2]
+            wa = (there & resting).sum(axis=1).astype(np.float32)
+            he = (there & ~resting).sum(axis=1).astype(np.float32)
+            soonest = np.where(there & ~resting, remaining[c2], np.inf).min(axis=1)
+            et = np.where(wa > 0, 0.0, soonest).astype(np.float32)
             requested = ((wa + he) > 0).astype(np.float32)
             d = d_me[picker]
             meet = np.where(requested > 0, np.minimum(np.maximum(d, et), 1.0), 1.0).astype(np.float32)
-            others = (tgt[V:][None, :] == a[:, None]).sum(axis=1) - (tgt[w] == a)
+            others = (tgt[c2, V:] == a2[:, None]).sum(axis=1) - (tgt[c2, w2] == a2)
             out[picker] = _picker_columns(d, here[picker], wa, he, meet, others.astype(np.float32), requested)
         return out
 
@@ -354,7 +438,7 @@ class WarehouseFeatures:
         method, tested for equality).
         """
         out: dict[int, np.ndarray] = {}
-        k, S = ACTION_FEATURES, self.S
+        S = self.S
         idx = np.asarray(which, dtype=np.int64).tolist()
         if not idx:
             return out
@@ -366,18 +450,8 @@ class WarehouseFeatures:
             targets.append(t)
         row, tgt = np.concatenate(rows), np.concatenate(targets)
         vals = np.concatenate([feats[i] if compact else feats[i][t] for i, t in zip(idx, targets)])  # [pairs, k]
-        key = row * S + self.sector[tgt]
-        order = np.argsort(key, kind="stable")
-        key, vals = key[order], vals[order]
-        res = np.zeros((len(idx) * S, SECTOR_FEATURES), dtype=np.float32)
-        res[:, 0] = np.repeat(np.asarray(idx) < self.core.V, S).astype(np.float32)
-        if key.size:
-            starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
-            runs = key[starts]
-            res[runs, 1] = np.diff(np.r_[starts, key.size]) / 10.0
-            res[runs, 2 : 2 + k] = np.minimum.reduceat(vals, starts, axis=0)
-            res[runs, 2 + k :] = np.maximum.reduceat(vals, starts, axis=0)
-        out.update(zip(idx, res.reshape(len(idx), S, SECTOR_FEATURES)))
+        res = reduce_by_sector(row * S + self.sector[tgt], vals, np.asarray(idx) < self.core.V, S)
+        out.update(zip(idx, res))
         return out
 
     def distances(self, i: int) -> np.ndarray:

@@ -47,7 +47,7 @@ from typing import Any
 import numpy as np
 
 from envs.warehouse.core import WarehouseConfig
-from envs.warehouse.features import ACTION_FEATURES, SECTOR_FEATURES, _agv_columns, _picker_columns
+from envs.warehouse.features import ACTION_FEATURES, core_state, reduce_by_sector
 from envs.warehouse.hierarchy import HierarchyConfig, WarehouseHierarchy
 
 _F32 = np.float32
@@ -102,6 +102,7 @@ class WarehouseVectorHierarchy:
         self.batched = e.legal_layout
         """Observations built for all copies at once (``target_layout: legal``); else copy by copy."""
         core, f = e.core, e.features
+        self.features = f
         self.V, self.P, self.W, self.S = core.V, core.P, core.W, f.S
         self.n_items, self.n_locations = core.n_items, core.n_locations
         self.dist, self.location_of_node = core.dist, core.location_of_node
@@ -326,24 +327,8 @@ class WarehouseVectorHierarchy:
             sector_masks = np.ones((n, S), dtype=np.int8)
         obs = {"observations": g[p["req_c"]], "worker": onehots, "action_mask": sector_masks}
         if self.config.action_features:
-            obs["sector_features"] = self._sector_features(p, key)
+            obs["sector_features"] = reduce_by_sector(key, p["feats"], p["req_w"] < self.V, S)
         return {"manager": {"rows": np.arange(n), "obs": obs}}
-
-    def _sector_features(self, p: dict[str, Any], key: np.ndarray) -> np.ndarray:
-        """``[requests, S, SECTOR_FEATURES]``: per (copy, worker) request, the min and max of its legal targets'
-        action features per sector (``WarehouseFeatures.sector_features_many``'s reduction)."""
-        k, S, n = ACTION_FEATURES, self.S, p["req_w"].size
-        order = np.argsort(key, kind="stable")
-        key, vals = key[order], p["feats"][order]
-        res = np.zeros((n * S, SECTOR_FEATURES), dtype=_F32)
-        res[:, 0] = np.repeat(p["req_w"] < self.V, S).astype(_F32)
-        if key.size:
-            starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
-            runs = key[starts]
-            res[runs, 1] = np.diff(np.r_[starts, key.size]) / 10.0
-            res[runs, 2 : 2 + k] = np.minimum.reduceat(vals, starts, axis=0)
-            res[runs, 2 + k :] = np.maximum.reduceat(vals, starts, axis=0)
-        return res.reshape(n, S, SECTOR_FEATURES)
 
     def _worker_arrays(self, p: dict[str, Any], ks: list[int]) -> dict[str, dict[str, Any]]:
         envs = [self.envs[k] for k in ks]
@@ -379,7 +364,9 @@ class WarehouseVectorHierarchy:
             distance = np.zeros((n, L), dtype=_F32)
             distance[rows, slot] = self.dist[p["node"][cc[rows], w[rows]], targets] / self.scale
             obs = {
-                "observations": self._worker_vectors(p, cc, w, sec, is_agv),
+                "observations": self.features.worker_obs_rows(
+                    w, sec, p["cur"][cc, w], p["lines"][cc], p["complete"][cc], p["pos"][cc], p["moving"][cc]
+                ),
                 "targets": ids,
                 "action_mask": valid,
                 "distance": distance,
@@ -399,29 +386,6 @@ class WarehouseVectorHierarchy:
             }
         return kinds
 
-    def _worker_vectors(self, p, cc: np.ndarray, w: np.ndarray, sec: np.ndarray, is_agv: bool) -> np.ndarray:
-        """``WarehouseFeatures.worker_obs_many`` for requests of one worker type across copies."""
-        V, n = self.V, w.size
-        onehot_sec = np.zeros((n, self.S), dtype=_F32)
-        has = sec >= 0
-        onehot_sec[np.flatnonzero(has), sec[has]] = 1.0
-        ident = np.zeros((n, V if is_agv else self.P), dtype=_F32)
-        ident[np.arange(n), w if is_agv else w - V] = 1.0
-        if is_agv:
-            own = [p["lines"][cc, w].reshape(n, -1), p["complete"][cc, w][:, None]]
-        else:
-            own = [p["lines"][cc].reshape(n, -1), p["complete"][cc]]
-        blocks = [
-            np.full((n, 1), 1.0 if is_agv else 0.0, dtype=_F32),
-            ident,
-            self.xy[p["cur"][cc, w]],
-            *own,
-            p["pos"][cc],
-            p["moving"][cc],
-            onehot_sec,
-        ]
-        return np.concatenate(blocks, axis=1).astype(_F32)
-
     def _points(self, ks: list[int]) -> dict[str, Any]:
         """The decision points of copies ``ks`` (their pending workers), in arrays over every copy.
 
@@ -432,31 +396,14 @@ class WarehouseVectorHierarchy:
         key = tuple(ks) + tuple((e.core.episode, e.core.t) for e in envs)
         if self._point is not None and self._point[0] == key:
             return self._point[1]
-        cores = [e.core for e in envs]
-        V, W = self.V, self.W
-        T = np.stack([c.target for c in cores])
-        N = np.stack([c.node for c in cores])
-        need = np.stack([c.need for c in cores])
-        items = np.stack([c.order_items for c in cores])
-        order_id = np.stack([c.order_id for c in cores])
+        V = self.V
+        state = core_state([e.core for e in envs])
+        p: dict[str, Any] = self.features.common_many(state)
+        p["node"] = state["node"]
+        cur, tgt = p["cur"], np.where(state["target"] >= 0, state["target"], p["cur"])
+        lines = np.where(state["need"], state["items"], -1)
+        complete = p["complete"] != 0
         nc = len(ks)
-        cur = self.location_of_node[N]
-        tgt = np.where(T >= 0, T, cur)
-        lines = np.where(need, items, -1)
-        valid = lines >= 0
-        complete = (order_id >= 0) & ~need.any(axis=2)
-        line_xy = np.where(valid[..., None], self.xy[np.maximum(lines, 0)], 0.0)
-        p: dict[str, Any] = {
-            "frac": np.minimum(np.array([c.t for c in cores]) / self.max_steps, 1.0).astype(_F32)[:, None],
-            "cur": cur,
-            "node": N,
-            "pos": np.concatenate([self.xy[cur], self.xy[tgt]], axis=2).reshape(nc, 4 * W),
-            "moving": (T >= 0).astype(_F32),
-            "busy": np.stack([c.hold for c in cores]) > 0,
-            "lines": np.concatenate([line_xy, valid[..., None]], axis=3).astype(_F32),  # [nc, V, M, 3]
-            "complete": complete.astype(_F32),
-        }
-        p["busy"] = p["busy"].astype(_F32)
         pending = [e.pending for e in envs]
         sizes = np.array([x.size for x in pending], dtype=np.int64)
         req_c = np.repeat(np.arange(nc), sizes)
@@ -499,47 +446,6 @@ class WarehouseVectorHierarchy:
         per = np.bincount(pair_req, minlength=req_w.size)
         p["pair_start"] = np.concatenate([[0], np.cumsum(per)[:-1]]).astype(np.int64)
         if self.config.action_features:
-            p["feats"] = self._pair_features(p, T, need, items, cores, pair_req, pair_tgt)
+            p["feats"] = self.features.pair_features(state, p, req_c[pair_req], req_w[pair_req], pair_tgt)
         self._point = (key, p)
         return p
-
-    def _pair_features(self, p, T, need, items, cores, pair_req, pair_tgt) -> np.ndarray:
-        """``[pairs, ACTION_FEATURES]``: ``WarehouseFeatures.action_features_pairs`` for every (request, legal
-        target) pair across copies (the same numbers, tested)."""
-        V, scale = self.V, self.scale
-        cur, N = p["cur"], p["node"]
-        tgt = np.where(T >= 0, T, cur)
-        cc, w, a = p["req_c"][pair_req], p["req_w"][pair_req], pair_tgt
-        out = np.zeros((a.size, ACTION_FEATURES), dtype=_F32)
-        if not a.size:
-            return out
-        d_me = self.dist[N[cc, w], a].astype(_F32) / scale
-        here = (cur[cc, w] == a).astype(_F32)
-        agv = w < V
-        if agv.any():
-            c2, w2, a2 = cc[agv], w[agv], a[agv]
-            open_ = (np.where(need[c2, w2], items[c2, w2], -1) == a2[:, None]).any(axis=1).astype(_F32)
-            station = (np.isin(a2, self.stations) & (p["complete"][c2, w2] != 0)).astype(_F32)
-            picker_eta = self.dist[N[c2, V:], a2[:, None]].min(axis=1).astype(_F32) / scale
-            pickers_there = (tgt[c2, V:] == a2[:, None]).sum(axis=1).astype(_F32)
-            out[agv] = _agv_columns(d_me[agv], here[agv], open_, station, picker_eta, pickers_there)
-        picker = ~agv
-        if picker.any():
-            c2, w2, a2 = cc[picker], w[picker], a[picker]
-            # AGVs requesting a pick at their target (or resting place): WarehouseFeatures._requests
-            tv = tgt[:, :V]
-            requesting = (tv < self.n_items) & (need & (items == tv[..., None])).any(axis=2)  # [nc, V]
-            at_rest = T[:, :V] < 0
-            remaining = (np.stack([c.remaining[:V] for c in cores]) / scale).astype(_F32)
-            there = (tv[c2] == a2[:, None]) & requesting[c2]  # [n, V]
-            resting = at_rest[c2]
-            wa = (there & resting).sum(axis=1).astype(_F32)
-            he = (there & ~resting).sum(axis=1).astype(_F32)
-            soonest = np.where(there & ~resting, remaining[c2], np.inf).min(axis=1)
-            et = np.where(wa > 0, 0.0, soonest).astype(_F32)
-            requested = ((wa + he) > 0).astype(_F32)
-            d = d_me[picker]
-            meet = np.where(requested > 0, np.minimum(np.maximum(d, et), 1.0), 1.0).astype(_F32)
-            others = (tgt[c2, V:] == a2[:, None]).sum(axis=1) - (tgt[c2, w2] == a2)
-            out[picker] = _picker_columns(d, here[picker], wa, he, meet, others.astype(_F32), requested)
-        return out
