@@ -455,21 +455,10 @@ class WarehouseCore:
         V = self.V
         cur = self.current_locations()
         tgt = self.target_locations()
-        agv = np.zeros((V, self.n_locations), dtype=bool)
-        rows = np.repeat(np.arange(V), self.M)
-        lines = self.open_lines().ravel()
-        keep = lines >= 0
-        agv[rows[keep], lines[keep]] = True
-        complete = self.order_complete()
-        if complete.any():
-            agv[np.ix_(complete, self.layout.stations)] = True
-        agv[np.arange(V), cur[:V]] = True
-        picker = np.zeros((self.P, self.n_items), dtype=bool)
-        spots = np.concatenate([cur[:V], tgt[:V]])
-        spots = spots[spots < self.n_items]
-        picker[:, spots] = True
-        pc = cur[V:]
-        picker[np.arange(self.P)[pc < self.n_items], pc[pc < self.n_items]] = True
+        one = np.zeros(self.W, dtype=np.int64)
+        agv, picker = self.legal_at_rest(
+            cur[None], tgt[None], self.open_lines()[None], self.order_complete()[None], one, np.arange(self.W)
+        )
         busy = ~self.needs_decision()
         if busy.any():
             b = np.flatnonzero(busy[:V])
@@ -478,6 +467,46 @@ class WarehouseCore:
             b = np.flatnonzero(busy[V:])
             picker[b] = False
             picker[b, tgt[V + b]] = True
+        return agv, picker
+
+    def legal_at_rest(
+        self,
+        cur: np.ndarray,
+        tgt: np.ndarray,
+        lines: np.ndarray,
+        complete: np.ndarray,
+        copies: np.ndarray,
+        workers: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The masks rule of :meth:`action_masks` for workers at rest, over warehouses of this layout:
+        ``cur``, ``tgt`` ``[n, W]`` (current / target locations), ``lines`` ``[n, V, M]`` (open lines),
+        ``complete`` ``[n, V]`` stacked per warehouse; request ``r`` is worker ``workers[r]`` of warehouse
+        ``copies[r]``. Returns ``(agv [AGV requests, |L|], picker [picker requests, |L_i|])`` bool, the
+        rows in request order within each type."""
+        V = self.V
+        agv_r, picker_r = np.flatnonzero(workers < V), np.flatnonzero(workers >= V)
+        ac, aw = copies[agv_r], workers[agv_r]
+        na, npk = agv_r.size, picker_r.size
+        agv = np.zeros((na, self.n_locations), dtype=bool)
+        own_lines = lines[ac, aw]  # [na, M]
+        rows = np.repeat(np.arange(na), own_lines.shape[1])
+        flat = own_lines.ravel()
+        keep = flat >= 0
+        agv[rows[keep], flat[keep]] = True
+        done = complete[ac, aw]
+        if done.any():
+            agv[np.ix_(np.flatnonzero(done), self.layout.stations)] = True
+        agv[np.arange(na), cur[ac, aw]] = True
+        pc, pw = copies[picker_r], workers[picker_r]
+        picker = np.zeros((npk, self.n_items), dtype=bool)
+        spots = np.concatenate([cur[:, :V], tgt[:, :V]], axis=1)[pc]  # [npk, 2V]: AGVs' current and target
+        rows = np.repeat(np.arange(npk), spots.shape[1])
+        flat = spots.ravel()
+        keep = flat < self.n_items
+        picker[rows[keep], flat[keep]] = True
+        own = cur[pc, pw]
+        keep = own < self.n_items
+        picker[np.arange(npk)[keep], own[keep]] = True
         return agv, picker
 
     # ------------------------------------------------------------------- step

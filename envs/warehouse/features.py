@@ -51,16 +51,15 @@ def _picker_columns(d_me, here, waiting, heading, meet, others_there, requested)
 
 
 def core_state(cores: list[WarehouseCore]) -> dict[str, np.ndarray]:
-    """The state of ``cores`` (one layout) that the observations read, each array stacked on a leading axis."""
-    return {
-        "t": np.array([c.t for c in cores]),
-        "target": np.stack([c.target for c in cores]),
-        "node": np.stack([c.node for c in cores]),
-        "hold": np.stack([c.hold for c in cores]),
-        "need": np.stack([c.need for c in cores]),
-        "items": np.stack([c.order_items for c in cores]),
-        "order_id": np.stack([c.order_id for c in cores]),
-        "remaining": np.stack([c.remaining for c in cores]),
+    """The state of ``cores`` (one layout) that the observations read, each array stacked on a leading axis
+    (for one core, views of its arrays)."""
+    names = {"target": "target", "node": "node", "hold": "hold", "need": "need", "items": "order_items"}
+    names |= {"order_id": "order_id", "remaining": "remaining"}
+    if len(cores) == 1:
+        (c,) = cores
+        return {"t": np.array([c.t])} | {k: getattr(c, a)[None] for k, a in names.items()}
+    return {"t": np.array([c.t for c in cores])} | {
+        k: np.stack([getattr(c, a) for c in cores]) for k, a in names.items()
     }
 
 

@@ -102,13 +102,9 @@ class WarehouseVectorHierarchy:
         self.batched = e.legal_layout
         """Observations built for all copies at once (``target_layout: legal``); else copy by copy."""
         core, f = e.core, e.features
-        self.features = f
+        self.core, self.features = core, f  # the first copy's: the layout and tables every copy shares
         self.V, self.P, self.W, self.S = core.V, core.P, core.W, f.S
-        self.n_items, self.n_locations = core.n_items, core.n_locations
-        self.dist, self.location_of_node = core.dist, core.location_of_node
-        self.stations = core.layout.stations
-        self.xy, self.sector, self.scale = f.xy, f.sector, f.dist_scale
-        self.max_steps = core.config.max_steps
+        self.dist, self.sector, self.scale = core.dist, f.sector, f.dist_scale
         self.agv_slots = e.num_slots(0) if self.V else 0
         self.picker_slots = e.num_slots(self.V) if self.P else 0
         self._point: tuple[tuple, dict[str, Any]] | None = None
@@ -402,7 +398,6 @@ class WarehouseVectorHierarchy:
         p["node"] = state["node"]
         cur, tgt = p["cur"], np.where(state["target"] >= 0, state["target"], p["cur"])
         lines = np.where(state["need"], state["items"], -1)
-        complete = p["complete"] != 0
         nc = len(ks)
         pending = [e.pending for e in envs]
         sizes = np.array([x.size for x in pending], dtype=np.int64)
@@ -412,28 +407,8 @@ class WarehouseVectorHierarchy:
         p["req_start"] = np.concatenate([[0], np.cumsum(sizes)])
         # Legal masks of the deciding (at-rest) workers: the rows WarehouseCore.action_masks gives them.
         agv, picker = np.flatnonzero(req_w < V), np.flatnonzero(req_w >= V)
-        na, npk = agv.size, picker.size
-        ac, aw = req_c[agv], req_w[agv]
-        agv_legal = np.zeros((na, self.n_locations), dtype=bool)
-        own_lines = lines[ac, aw]  # [na, M]
-        r = np.repeat(np.arange(na), own_lines.shape[1])
-        flat = own_lines.ravel()
-        keep = flat >= 0
-        agv_legal[r[keep], flat[keep]] = True
-        done_order = complete[ac, aw]
-        if done_order.any():
-            agv_legal[np.ix_(np.flatnonzero(done_order), self.stations)] = True
-        agv_legal[np.arange(na), cur[ac, aw]] = True
-        pc, pw = req_c[picker], req_w[picker]
-        picker_legal = np.zeros((npk, self.n_items), dtype=bool)
-        spots = np.concatenate([cur[:, :V], tgt[:, :V]], axis=1)[pc]  # [npk, 2V]
-        r = np.repeat(np.arange(npk), spots.shape[1])
-        flat = spots.ravel()
-        keep = flat < self.n_items
-        picker_legal[r[keep], flat[keep]] = True
-        own = cur[pc, pw]
-        keep = own < self.n_items
-        picker_legal[np.arange(npk)[keep], own[keep]] = True
+        complete = p["complete"] != 0
+        agv_legal, picker_legal = self.core.legal_at_rest(cur, tgt, lines, complete, req_c, req_w)
         p["agv_legal"], p["picker_legal"] = agv_legal, picker_legal
         # Every (request, legal target) pair, in request order, each request's targets increasing.
         ar, at = np.nonzero(agv_legal)
