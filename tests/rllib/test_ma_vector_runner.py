@@ -87,6 +87,16 @@ def _assert_same_chunk(a, b):
             )
 
 
+def _same_greedy_fragment(ra, rb, steps: int):
+    """One greedy fragment of ``steps`` env steps from each runner, asserted chunk for chunk alike."""
+    a = ra.sample(num_timesteps=steps, explore=False)
+    b = rb.sample(num_timesteps=steps, explore=False)
+    assert len(a) == len(b)
+    for ea, eb in zip(a, b):
+        _assert_same_chunk(ea, eb)
+    return a, b
+
+
 def test_greedy_chunks_match_the_stock_runner_across_cuts_and_episode_ends(pair):
     stock, vector = pair
     rs, rv = stock.env_runner_group.local_env_runner, vector.env_runner_group.local_env_runner
@@ -94,11 +104,8 @@ def test_greedy_chunks_match_the_stock_runner_across_cuts_and_episode_ends(pair)
     finished = 0
     pending_at_cut = 0
     for _ in range(12):  # 12 fragments of 37 env steps: several cuts and episode ends
-        a = rs.sample(num_timesteps=37, explore=False)
-        b = rv.sample(num_timesteps=37, explore=False)
-        assert len(a) == len(b)
+        a, b = _same_greedy_fragment(rs, rv, 37)
         for ea, eb in zip(a, b):
-            _assert_same_chunk(ea, eb)
             finished += int(ea.is_done)
             if not ea.is_done:
                 pending_at_cut += len(ea._hanging_actions_end)
@@ -214,12 +221,8 @@ def test_step_many_gives_the_episodes_of_stepping_each_copy():
         ra.module.set_state(rb.module.get_state())
         finished = 0
         for _ in range(8):
-            a = rb.sample(num_timesteps=60, explore=False)
-            b = ra.sample(num_timesteps=60, explore=False)
-            assert len(a) == len(b)
-            for ea, eb in zip(a, b):
-                _assert_same_chunk(ea, eb)
-                finished += int(ea.is_done)
+            a, _ = _same_greedy_fragment(rb, ra, 60)
+            finished += sum(int(e.is_done) for e in a)
         assert finished >= 2
         assert [e.view.total_warehouse_steps for e in rb._copies] == [e.view.total_warehouse_steps for e in ra._copies]
     finally:
