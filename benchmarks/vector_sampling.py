@@ -13,7 +13,12 @@ the same per-agent minibatch, one after the other in this process):
 * ``plain_torch``: a CleanRL-style loop with no RLlib at all: the same numpy
   vector view, the same module class, the same A2C update (GAE lambda 0,
   advantages standardised, separate Adam optimisers, global-norm clip, the
-  same minibatches), written top to bottom in this file.
+  same minibatches, the learner's fused Adam), written top to bottom in this file.
+
+Every row runs in this one process with ``--torch-threads`` intra-op threads (default 1: what a
+Tune trial gets, as Ray sets ``OMP_NUM_THREADS`` to the CPUs of a one-CPU trial actor, so what
+``coopmarl train`` and ``coopmarl tune`` run). Runs before 2026-12-25 had no such switch and ran at
+torch's default, one thread per core (2 here).
 
 Printed: env steps sampled and trained per wall-clock second per row, and the
 ratios vector / per_agent, vector / stock_ppo and vector / plain_torch.
@@ -35,6 +40,7 @@ import rllib_ext.training as tr
 from envs.maintenance import MaintenanceConfig
 from envs.maintenance.vector import MaintenanceVectorEnv
 from rllib_ext.experiment import validate
+from rllib_ext.learners import adam
 from rllib_ext.maintenance.builder import model_config
 from rllib_ext.maintenance.modules import JointMaintenanceActorCritic
 
@@ -109,7 +115,7 @@ def plain_torch(
     )
     critic = [p for n, p in module.named_parameters() if n.startswith("critic")]
     actor = [p for n, p in module.named_parameters() if not n.startswith("critic")]
-    opt_actor, opt_critic = torch.optim.Adam(actor, lr=algo.actor_lr), torch.optim.Adam(critic, lr=algo.critic_lr)
+    opt_actor, opt_critic = adam(actor, algo.actor_lr), adam(critic, algo.critic_lr)  # the learner's (fused)
     venv.reset([seed + k for k in range(num_envs)])
     steps_per_env = -(-batch // num_envs)
     minibatch = -(-minibatch_agent_steps // N_ASSETS)
@@ -184,8 +190,14 @@ def main() -> int:
     parser.add_argument(
         "--critic", default="convmaac", choices=["convmaac", "maac", "iac"], help="per_agent, vector rows"
     )
+    parser.add_argument(
+        "--torch-threads", type=int, default=1, help="torch intra-op threads (1: as in a one-CPU Tune trial)"
+    )
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
+    if args.torch_threads < 1:
+        raise SystemExit(f"--torch-threads: {args.torch_threads} must be at least 1")
+    torch.set_num_threads(args.torch_threads)
     centralised = [r for r in args.rows if r in ("joint_rllib", "plain_torch")]  # they train convMAAC only
     if args.critic == "iac" and centralised:
         raise SystemExit(
