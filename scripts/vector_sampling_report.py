@@ -138,6 +138,8 @@ def tables() -> str:
         a = d["args"]
         critic = a.get("critic", "convmaac")  # runs before --critic existed are convMAAC
         extra = f" --critic {critic} --rows {' '.join(a['rows'])}" if critic != "convmaac" else ""
+        if "torch_threads" in a:  # runs before the switch ran at torch's default, 2 threads here
+            extra += f" --torch-threads {a['torch_threads']}"
         out += [
             f"**{path.name}** (`benchmarks/vector_sampling.py --iterations {a['iterations']} --batch {a['batch']} "
             f"--num-envs {a['num_envs']} --minibatch {a['minibatch']}{extra}`)",
