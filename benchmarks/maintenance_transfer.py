@@ -663,11 +663,13 @@ def progress_table(data: dict) -> str:
         "availability / visits per step; **bold**: beats preventive on availability at no more visits.",
         "",
     ]
-    for run in data["runs"].values():
+    names = [run["experiment"] for run in data["runs"].values()]
+    for label, run in data["runs"].items():
         prev_a = sum(run["preventive"]["availability"]) / n
         prev_f = sum(run["preventive"]["maintenance_frequency"]) / n
+        shared = names.count(run["experiment"]) > 1  # a rerun of a sweep: its row label tells them apart
         lines += [
-            f"{run['experiment']} (trained on {run.get('trained_on', run['network'])}"
+            f"{run['experiment']}{f' ({label})' if shared else ''} (trained on {run.get('trained_on', run['network'])}"
             + (f", run on {run['network']}" if "trained_on" in run else "")
             + f"; preventive {prev_a:.4f} / {prev_f:.2f}):",
             "",
