@@ -10,6 +10,10 @@ the same per-agent minibatch, one after the other in this process):
   (the reference the issue names);
 * ``joint_rllib``: the joint view through RLlib's stock SingleAgentEnvRunner;
 * ``vector``: ``training.sampler: vector`` (VectorEnvRunner, per-agent semantics);
+* ``simulator``: ``MaintenanceCore.step`` alone with uniformly random actions drawn in advance, no
+  policy and no learning (the raw simulator; ``--seconds`` of it);
+* ``vector_view``: ``MaintenanceVectorEnv`` with ``--num-envs`` copies, the same random actions,
+  copies reset when they end, no policy and no learning (what the vector sampler steps);
 * ``plain_torch``: a CleanRL-style loop with no RLlib at all: the same numpy
   vector view, the same module class, the same A2C update (GAE lambda 0,
   advantages standardised, separate Adam optimisers, global-norm clip, the
@@ -45,6 +49,7 @@ from rllib_ext.maintenance.builder import model_config
 from rllib_ext.maintenance.modules import JointMaintenanceActorCritic
 
 N_ASSETS = 9
+ROWS = ("per_agent", "stock_ppo", "joint_rllib", "vector", "plain_torch", "simulator", "vector_view")
 
 
 def experiment(batch: int, num_envs: int, sampler: str, view: str, minibatch_agent_steps: int, critic="convmaac"):
@@ -92,6 +97,47 @@ def measure_rllib(config, iterations: int, warmup: int = 1) -> float:
     finally:
         algo.stop()
     return steps / elapsed
+
+
+# ------------------------------------------------------------------ the environment alone
+def _random_actions(rows: int, seed: int = 0) -> np.ndarray:
+    from envs.maintenance.core import NUM_ACTIONS
+
+    return np.random.default_rng(seed).integers(0, NUM_ACTIONS, size=(rows, N_ASSETS))
+
+
+def simulator(seconds: float) -> float:
+    """Env steps / s of the raw ``MaintenanceCore`` on the star, random actions (drawn beforehand)."""
+    from envs.maintenance import MaintenanceCore
+
+    core = MaintenanceCore(MaintenanceConfig(topology="star"))
+    core.reset(seed=0)
+    actions = _random_actions(1000)
+    done, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        for a in actions:
+            if core.t >= core.config.episode_length:
+                core.reset()
+            core.step(a)
+        done += len(actions)
+    return done / (time.perf_counter() - start)
+
+
+def vector_view(seconds: float, num_envs: int) -> float:
+    """Env steps / s (all copies counted) of ``num_envs`` vector-view copies, random actions, no policy."""
+    venv = MaintenanceVectorEnv(
+        MaintenanceConfig(topology="star"), num_envs, reward_scale=1 / N_ASSETS, time_limit_terminates=True
+    )
+    venv.reset(list(range(num_envs)))
+    actions = _random_actions(1000 * num_envs).reshape(1000, num_envs, N_ASSETS)
+    done, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        for a in actions:
+            _, _, terminated, truncated, _ = venv.step(a)
+            for k in np.flatnonzero(terminated | truncated):
+                venv.reset_one(int(k))
+        done += len(actions) * num_envs
+    return done / (time.perf_counter() - start)
 
 
 # ------------------------------------------------------------------ the plain-torch reference
@@ -190,6 +236,7 @@ def main() -> int:
     parser.add_argument(
         "--critic", default="convmaac", choices=["convmaac", "maac", "iac"], help="per_agent, vector rows"
     )
+    parser.add_argument("--seconds", type=float, default=5.0, help="wall-clock of the simulator and vector_view rows")
     parser.add_argument(
         "--torch-threads", type=int, default=1, help="torch intra-op threads (1: as in a one-CPU Tune trial)"
     )
@@ -198,6 +245,9 @@ def main() -> int:
     if args.torch_threads < 1:
         raise SystemExit(f"--torch-threads: {args.torch_threads} must be at least 1")
     torch.set_num_threads(args.torch_threads)
+    unknown = [r for r in args.rows if r not in ROWS]
+    if unknown:
+        raise SystemExit(f"--rows: unknown rows {unknown}; known: {list(ROWS)}")
     centralised = [r for r in args.rows if r in ("joint_rllib", "plain_torch")]  # they train convMAAC only
     if args.critic == "iac" and centralised:
         raise SystemExit(
@@ -225,7 +275,12 @@ def main() -> int:
             rates[row] = measure_rllib(config, args.iterations)
         elif row == "plain_torch":
             rates[row] = plain_torch(args.batch, args.num_envs, args.iterations, args.minibatch)
-        print(f"{row:<12} {rates[row]:9.1f} env steps/s (sampled and trained)", flush=True)
+        elif row == "simulator":
+            rates[row] = simulator(args.seconds)
+        elif row == "vector_view":
+            rates[row] = vector_view(args.seconds, args.num_envs)
+        what = "stepped, no policy" if row in ("simulator", "vector_view") else "sampled and trained"
+        print(f"{row:<12} {rates[row]:9.1f} env steps/s ({what})", flush=True)
     ratios = {f"vector/{k}": rates["vector"] / rates[k] for k in rates if k != "vector" and "vector" in rates}
     for name, value in ratios.items():
         print(f"{name:<24} {value:6.2f}x")

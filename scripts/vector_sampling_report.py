@@ -140,6 +140,8 @@ def tables() -> str:
         extra = f" --critic {critic} --rows {' '.join(a['rows'])}" if critic != "convmaac" else ""
         if "torch_threads" in a:  # runs before the switch ran at torch's default, 2 threads here
             extra += f" --torch-threads {a['torch_threads']}"
+        if "seconds" in a and {"simulator", "vector_view"} & set(a["rows"]):
+            extra += f" --seconds {a['seconds']:g} --rows {' '.join(a['rows'])}"
         out += [
             f"**{path.name}** (`benchmarks/vector_sampling.py --iterations {a['iterations']} --batch {a['batch']} "
             f"--num-envs {a['num_envs']} --minibatch {a['minibatch']}{extra}`)",
@@ -147,7 +149,10 @@ def tables() -> str:
             "| path | env steps sampled and trained / s |",
             "|---|---|",
         ]
-        out += [f"| {k} | {v:.1f} |" for k, v in d["env_steps_per_s"].items()]
+        out += [
+            f"| {k}{' (stepped with random actions, no policy)' if k in ('simulator', 'vector_view') else ''} | {v:.1f} |"
+            for k, v in d["env_steps_per_s"].items()
+        ]
         out += ["", "| ratio | value |", "|---|---|"] + [f"| {k} | {v:.2f}x |" for k, v in d["ratios"].items()] + [""]
     for path in sorted(DATA.glob("scaling_run*.json")):
         d = json.loads(path.read_text())
