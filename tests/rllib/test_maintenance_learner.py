@@ -73,6 +73,7 @@ def test_actor_and_critic_have_separate_optimizers_and_learning_rates(learner_an
     assert len(actor_params) + len(critic_params) == len(list(module.parameters()))
     assert optimizers["actor"].param_groups[0]["lr"] == pytest.approx(2e-4)
     assert optimizers["critic"].param_groups[0]["lr"] == pytest.approx(7e-4)
+    assert all(g["fused"] for o in optimizers.values() for g in o.param_groups)  # learners.adam: one kernel a step
 
 
 def test_lambda_zero_gives_the_one_step_td_advantage():
