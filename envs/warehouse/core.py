@@ -308,6 +308,21 @@ def layout_and_tables(spec: LayoutSpec, step_cm: int) -> tuple[Layout, PathTable
     return layout, shortest_path_tables(layout, step_cm)
 
 
+def order_complete_of(order_id: np.ndarray, need: np.ndarray) -> np.ndarray:
+    """:meth:`WarehouseCore.order_complete` from ``order_id [..., V]`` and ``need [..., V, M]`` (any leading axes)."""
+    return (order_id >= 0) & ~need.any(axis=-1)
+
+
+def target_locations_of(target: np.ndarray, current: np.ndarray) -> np.ndarray:
+    """:meth:`WarehouseCore.target_locations` from ``target`` (``-1`` at rest) and the current locations."""
+    return np.where(target >= 0, target, current)
+
+
+def open_lines_of(need: np.ndarray, order_items: np.ndarray) -> np.ndarray:
+    """:meth:`WarehouseCore.open_lines` from ``need`` and ``order_items`` (any leading axes)."""
+    return np.where(need, order_items, -1)
+
+
 class WarehouseCore:
     """The simulator's mechanics, with no framework base class.
 
@@ -427,7 +442,7 @@ class WarehouseCore:
 
     def order_complete(self) -> np.ndarray:
         """``[V]`` bool: AGVs holding an order with every line picked (to be delivered)."""
-        return (self.order_id >= 0) & ~self.need.any(axis=1)
+        return order_complete_of(self.order_id, self.need)
 
     # ------------------------------------------------------------ observation
     def current_locations(self) -> np.ndarray:
@@ -437,11 +452,11 @@ class WarehouseCore:
 
     def target_locations(self) -> np.ndarray:
         """``[W]`` target location id of each worker (its current location when at rest)."""
-        return np.where(self.target >= 0, self.target, self.location_of_node[self.node])
+        return target_locations_of(self.target, self.location_of_node[self.node])
 
     def open_lines(self) -> np.ndarray:
         """``[V, M]`` item location ids of each AGV's order-lines not yet picked, ``-1`` elsewhere."""
-        return np.where(self.need, self.order_items, -1)
+        return open_lines_of(self.need, self.order_items)
 
     def action_masks(self) -> tuple[np.ndarray, np.ndarray]:
         """``(agv_mask [V, |L|], picker_mask [P, |L_i|])`` bool.

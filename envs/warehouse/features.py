@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from envs.warehouse.core import WarehouseCore
+from envs.warehouse.core import WarehouseCore, open_lines_of, order_complete_of, target_locations_of
 
 #: Per-target features per worker (see :meth:`WarehouseFeatures.action_features`).
 ACTION_FEATURES = 8
@@ -113,9 +113,9 @@ class WarehouseFeatures:
         T, N = state["target"], state["node"]
         core = self.core
         cur = core.location_of_node[N]
-        tgt = np.where(T >= 0, T, cur)
+        tgt = target_locations_of(T, cur)
         need = state["need"]
-        lines = np.where(need, state["items"], -1)
+        lines = open_lines_of(need, state["items"])
         valid = lines >= 0
         line_xy = np.where(valid[..., None], self.xy[np.maximum(lines, 0)], 0.0)
         return {
@@ -125,7 +125,7 @@ class WarehouseFeatures:
             "moving": (T >= 0).astype(np.float32),
             "busy": (state["hold"] > 0).astype(np.float32),
             "lines": np.concatenate([line_xy, valid[..., None]], axis=3).astype(np.float32),  # [n, V, M, 3]
-            "complete": ((state["order_id"] >= 0) & ~need.any(axis=2)).astype(np.float32),
+            "complete": order_complete_of(state["order_id"], need).astype(np.float32),
         }
 
     def global_obs(self, c: dict[str, np.ndarray], deciding: np.ndarray) -> np.ndarray:
@@ -213,21 +213,25 @@ class WarehouseFeatures:
         """Per item location ``< A``: AGVs waiting there with the line open, AGVs heading there with it open,
         and the soonest such AGV's remaining distance (0 when one waits; inf where none). ``tgt``: every
         worker's target, or its location when at rest."""
-        core = self.core
-        waiting = np.zeros(A, dtype=np.float32)
-        heading = np.zeros(A, dtype=np.float32)
-        eta = np.full(A, np.inf, dtype=np.float32)
-        for v in range(core.V):
-            loc = int(tgt[v])
-            if loc >= A or not (core.need[v] & (core.order_items[v] == loc)).any():
-                continue
-            if core.target[v] < 0:
-                waiting[loc] += 1.0
-                eta[loc] = 0.0
-            else:
-                heading[loc] += 1.0
-                eta[loc] = min(eta[loc], core.remaining[v] / self.dist_scale)
-        return waiting, heading, eta
+        return self._agv_requests(core_state([self.core]), tgt[None], np.zeros(A, dtype=np.int64), np.arange(A))
+
+    def _agv_requests(
+        self, state: dict[str, np.ndarray], tgt: np.ndarray, copies: np.ndarray, locs: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`_requests` per (warehouse ``copies[k]``, item location ``locs[k]``) pair, over warehouses of
+        this layout: ``state`` their :func:`core_state`, ``tgt [n, W]`` their workers' target locations."""
+        V = self.core.V
+        tv = tgt[:, :V]
+        need, items = state["need"], state["items"]
+        # AGVs requesting a pick at their target (or resting place)
+        requesting = (tv < self.core.n_items) & (need & (items == tv[..., None])).any(axis=2)  # [copies, V]
+        remaining = (state["remaining"][:, :V] / self.dist_scale).astype(np.float32)
+        there = (tv[copies] == locs[:, None]) & requesting[copies]  # [pairs, V]
+        resting = state["target"][copies, :V] < 0
+        waiting = (there & resting).sum(axis=1).astype(np.float32)
+        heading = (there & ~resting).sum(axis=1).astype(np.float32)
+        soonest = np.where(there & ~resting, remaining[copies], np.inf).min(axis=1)
+        return waiting, heading, np.where(waiting > 0, 0.0, soonest).astype(np.float32)
 
     def action_features(self, c: dict[str, np.ndarray], i: int) -> np.ndarray:
         """``[A, ACTION_FEATURES]`` per-target features of worker ``i`` (``action_features``; ours).
@@ -252,7 +256,7 @@ class WarehouseFeatures:
         here = np.zeros(A, dtype=np.float32)
         if c["cur"][i] < A:
             here[c["cur"][i]] = 1.0
-        tgt = np.where(core.target >= 0, core.target, c["cur"])
+        tgt = target_locations_of(core.target, c["cur"])
         if i < V:
             lines = core.open_lines()[i]
             open_ = np.zeros(A, dtype=np.float32)
@@ -303,7 +307,7 @@ class WarehouseFeatures:
         V, scale = core.V, self.dist_scale
         which = np.asarray(which, dtype=np.int64)
         out: dict[int, np.ndarray] = {}
-        tgt = np.where(core.target >= 0, core.target, c["cur"])
+        tgt = target_locations_of(core.target, c["cur"])
         agvs, pickers = which[which < V], which[which >= V]
         if agvs.size:
             A = core.n_locations
@@ -386,13 +390,13 @@ class WarehouseFeatures:
             return out
         cur, N, T = c["cur"], state["node"], state["target"]
         need, items = state["need"], state["items"]
-        tgt = np.where(T >= 0, T, cur)
+        tgt = target_locations_of(T, cur)
         d_me = core.dist[N[cc, w], a].astype(np.float32) / scale
         here = (cur[cc, w] == a).astype(np.float32)
         agv = w < V
         if agv.any():
             c2, w2, a2 = cc[agv], w[agv], a[agv]
-            open_ = (np.where(need[c2, w2], items[c2, w2], -1) == a2[:, None]).any(axis=1).astype(np.float32)
+            open_ = (open_lines_of(need[c2, w2], items[c2, w2]) == a2[:, None]).any(axis=1).astype(np.float32)
             station = (np.isin(a2, core.layout.stations) & (c["complete"][c2, w2] != 0)).astype(np.float32)
             picker_eta = core.dist[N[c2, V:], a2[:, None]].min(axis=1).astype(np.float32) / scale
             pickers_there = (tgt[c2, V:] == a2[:, None]).sum(axis=1).astype(np.float32)
@@ -400,17 +404,7 @@ class WarehouseFeatures:
         picker = ~agv
         if picker.any():
             c2, w2, a2 = cc[picker], w[picker], a[picker]
-            # AGVs requesting a pick at their target (or resting place): what _requests counts, per pair
-            tv = tgt[:, :V]
-            requesting = (tv < core.n_items) & (need & (items == tv[..., None])).any(axis=2)  # [copies, V]
-            at_rest = T[:, :V] < 0
-            remaining = (state["remaining"][:, :V] / scale).astype(np.float32)
-            there = (tv[c2] == a2[:, None]) & requesting[c2]  # [n, V]
-            resting = at_rest[c2]
-            wa = (there & resting).sum(axis=1).astype(np.float32)
-            he = (there & ~resting).sum(axis=1).astype(np.float32)
-            soonest = np.where(there & ~resting, remaining[c2], np.inf).min(axis=1)
-            et = np.where(wa > 0, 0.0, soonest).astype(np.float32)
+            wa, he, et = self._agv_requests(state, tgt, c2, a2)
             requested = ((wa + he) > 0).astype(np.float32)
             d = d_me[picker]
             meet = np.where(requested > 0, np.minimum(np.maximum(d, et), 1.0), 1.0).astype(np.float32)

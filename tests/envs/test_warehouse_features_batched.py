@@ -90,3 +90,46 @@ def test_requests_and_shared_picker_targets_are_covered():
         if term["__all__"] or trunc["__all__"]:
             obs, _ = view.reset()
     assert seen_request and seen_others
+
+
+def _requests_by_agv(view: WarehouseHierarchy) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The AGV requests of the picker features, written AGV by AGV: per item location, AGVs waiting there with
+    that line open, AGVs heading there with it open, and the soonest one's remaining distance (0 if one waits)."""
+    core, f = view.core, view.features
+    A = core.n_items
+    waiting, heading = np.zeros(A, np.float32), np.zeros(A, np.float32)
+    eta = np.full(A, np.inf, np.float32)
+    tgt = core.target_locations()
+    for v in range(core.V):
+        loc = int(tgt[v])
+        if loc >= A or not (core.need[v] & (core.order_items[v] == loc)).any():
+            continue
+        if core.target[v] < 0:
+            waiting[loc] += 1.0
+            eta[loc] = 0.0
+        else:
+            heading[loc] += 1.0
+            eta[loc] = min(eta[loc], core.remaining[v] / f.dist_scale)
+    return waiting, heading, eta
+
+
+def test_agv_requests_match_an_agv_by_agv_count():
+    """``_requests`` (one array pass over AGVs and locations, shared with the vector view) against a loop."""
+    view = WarehouseHierarchy(WarehouseConfig(**SMALL), HierarchyConfig(hierarchy="snac", action_features=True))
+    rng = np.random.default_rng(5)
+    obs, _ = view.reset(seed=4)
+    seen = {"waiting": False, "heading": False}
+    for _ in range(400):
+        got = view.features._requests(view.core.target_locations(), view.core.n_items)
+        ref = _requests_by_agv(view)
+        for g, r in zip(got, ref):
+            assert g.dtype == r.dtype
+            np.testing.assert_array_equal(g, r)
+        seen["waiting"] |= bool(ref[0].any())
+        seen["heading"] |= bool(ref[1].any())
+        obs, _, term, trunc, _ = view.step(
+            {a: int(rng.choice(np.flatnonzero(o["action_mask"]))) for a, o in obs.items()}
+        )
+        if term["__all__"] or trunc["__all__"]:
+            obs, _ = view.reset()
+    assert all(seen.values()), seen
