@@ -100,44 +100,38 @@ def measure_rllib(config, iterations: int, warmup: int = 1) -> float:
 
 
 # ------------------------------------------------------------------ the environment alone
-def _random_actions(rows: int, seed: int = 0) -> np.ndarray:
-    from envs.maintenance.core import NUM_ACTIONS
-
-    return np.random.default_rng(seed).integers(0, NUM_ACTIONS, size=(rows, N_ASSETS))
-
-
 def simulator(seconds: float) -> float:
     """Env steps / s of the raw ``MaintenanceCore`` on the star, random actions (drawn beforehand)."""
+    from maintenance_speed import time_steps  # benchmarks/ is on sys.path when run as a script
+
     from envs.maintenance import MaintenanceCore
 
     core = MaintenanceCore(MaintenanceConfig(topology="star"))
     core.reset(seed=0)
-    actions = _random_actions(1000)
-    done, start = 0, time.perf_counter()
-    while time.perf_counter() - start < seconds:
-        for a in actions:
-            if core.t >= core.config.episode_length:
-                core.reset()
-            core.step(a)
-        done += len(actions)
-    return done / (time.perf_counter() - start)
+
+    def step(a: np.ndarray) -> None:
+        if core.t >= core.config.episode_length:
+            core.reset()
+        core.step(a)
+
+    return time_steps(step, N_ASSETS, seconds, np.random.default_rng(0))[0]
 
 
 def vector_view(seconds: float, num_envs: int) -> float:
     """Env steps / s (all copies counted) of ``num_envs`` vector-view copies, random actions, no policy."""
+    from maintenance_speed import time_steps
+
     venv = MaintenanceVectorEnv(
         MaintenanceConfig(topology="star"), num_envs, reward_scale=1 / N_ASSETS, time_limit_terminates=True
     )
     venv.reset(list(range(num_envs)))
-    actions = _random_actions(1000 * num_envs).reshape(1000, num_envs, N_ASSETS)
-    done, start = 0, time.perf_counter()
-    while time.perf_counter() - start < seconds:
-        for a in actions:
-            _, _, terminated, truncated, _ = venv.step(a)
-            for k in np.flatnonzero(terminated | truncated):
-                venv.reset_one(int(k))
-        done += len(actions) * num_envs
-    return done / (time.perf_counter() - start)
+
+    def step(a: np.ndarray) -> None:
+        _, _, terminated, truncated, _ = venv.step(a.reshape(num_envs, N_ASSETS))
+        for k in np.flatnonzero(terminated | truncated):
+            venv.reset_one(int(k))
+
+    return num_envs * time_steps(step, num_envs * N_ASSETS, seconds, np.random.default_rng(0))[0]
 
 
 # ------------------------------------------------------------------ the plain-torch reference
