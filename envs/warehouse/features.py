@@ -213,25 +213,29 @@ class WarehouseFeatures:
         """Per item location ``< A``: AGVs waiting there with the line open, AGVs heading there with it open,
         and the soonest such AGV's remaining distance (0 when one waits; inf where none). ``tgt``: every
         worker's target, or its location when at rest."""
-        return self._agv_requests(core_state([self.core]), tgt[None], np.zeros(A, dtype=np.int64), np.arange(A))
+        tv, requesting, resting, remaining = (x[0] for x in self._agv_requests(core_state([self.core]), tgt[None]))
+        ok = requesting & (tv < A)
+        waiting = np.bincount(tv[ok & resting], minlength=A)[:A].astype(np.float32)
+        head = ok & ~resting
+        heading = np.bincount(tv[head], minlength=A)[:A].astype(np.float32)
+        eta = np.full(A, np.inf, dtype=np.float32)
+        np.minimum.at(eta, tv[head], remaining[head])
+        eta[waiting > 0] = 0.0
+        return waiting, heading, eta
 
     def _agv_requests(
-        self, state: dict[str, np.ndarray], tgt: np.ndarray, copies: np.ndarray, locs: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`_requests` per (warehouse ``copies[k]``, item location ``locs[k]``) pair, over warehouses of
-        this layout: ``state`` their :func:`core_state`, ``tgt [n, W]`` their workers' target locations."""
+        self, state: dict[str, np.ndarray], tgt: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The AGVs' pick requests that the picker features count, over warehouses of this layout (``state``
+        their :func:`core_state`, ``tgt [n, W]`` their workers' target locations): each AGV's target item
+        location ``[n, V]``, whether it requests a pick there (one of its open lines is there), whether it is
+        at rest there, and its remaining distance over the distance scale (float32)."""
         V = self.core.V
         tv = tgt[:, :V]
         need, items = state["need"], state["items"]
-        # AGVs requesting a pick at their target (or resting place)
-        requesting = (tv < self.core.n_items) & (need & (items == tv[..., None])).any(axis=2)  # [copies, V]
+        requesting = (tv < self.core.n_items) & (need & (items == tv[..., None])).any(axis=2)
         remaining = (state["remaining"][:, :V] / self.dist_scale).astype(np.float32)
-        there = (tv[copies] == locs[:, None]) & requesting[copies]  # [pairs, V]
-        resting = state["target"][copies, :V] < 0
-        waiting = (there & resting).sum(axis=1).astype(np.float32)
-        heading = (there & ~resting).sum(axis=1).astype(np.float32)
-        soonest = np.where(there & ~resting, remaining[copies], np.inf).min(axis=1)
-        return waiting, heading, np.where(waiting > 0, 0.0, soonest).astype(np.float32)
+        return tv, requesting, state["target"][:, :V] < 0, remaining
 
     def action_features(self, c: dict[str, np.ndarray], i: int) -> np.ndarray:
         """``[A, ACTION_FEATURES]`` per-target features of worker ``i`` (``action_features``; ours).
@@ -404,7 +408,13 @@ class WarehouseFeatures:
         picker = ~agv
         if picker.any():
             c2, w2, a2 = cc[picker], w[picker], a[picker]
-            wa, he, et = self._agv_requests(state, tgt, c2, a2)
+            tv, requesting, resting, remaining = self._agv_requests(state, tgt)
+            there = (tv[c2] == a2[:, None]) & requesting[c2]  # [pairs, V]
+            rest = resting[c2]
+            wa = (there & rest).sum(axis=1).astype(np.float32)
+            he = (there & ~rest).sum(axis=1).astype(np.float32)
+            soonest = np.where(there & ~rest, remaining[c2], np.inf).min(axis=1)
+            et = np.where(wa > 0, 0.0, soonest).astype(np.float32)
             requested = ((wa + he) > 0).astype(np.float32)
             d = d_me[picker]
             meet = np.where(requested > 0, np.minimum(np.maximum(d, et), 1.0), 1.0).astype(np.float32)
