@@ -36,6 +36,9 @@ from ray.rllib.utils.numpy import convert_to_numpy
 from ray.rllib.utils.postprocessing.zero_padding import split_and_zero_pad_n_episodes
 
 ELAPSED_KEY = "elapsed"
+#: Extra model output of a joint sample with one reward per agent (``[N]`` per step), stored by
+#: :class:`rllib_ext.vector_runner.VectorEnvRunner`; it replaces the shared reward in the recursion.
+AGENT_REWARDS = "agent_rewards"
 
 
 def smdp_value_targets(
@@ -52,7 +55,8 @@ def smdp_value_targets(
     bootstrap; truncated: bootstrap but no propagation across the boundary);
     with ``discounts`` all equal to ``gamma`` it returns exactly its result.
     ``values`` may carry trailing axes (``[T, N]``: one value per agent of a
-    joint sample); the other arrays are ``[T]`` and apply to every agent.
+    joint sample); the other arrays are ``[T]`` and apply to every agent, except
+    ``rewards``, which may also be ``[T, N]`` (a reward per agent).
     """
     values = np.asarray(values, dtype=np.float64)
     tail = (1,) * (values.ndim - 1)
@@ -64,7 +68,10 @@ def smdp_value_targets(
     propagate = non_terminal * (1.0 - per_step(truncateds))
     discounts = per_step(discounts)
     next_values = np.concatenate([values[1:], np.zeros_like(values[:1])])
-    delta = per_step(rewards) + discounts * non_terminal * next_values - values
+    rewards = np.asarray(rewards, dtype=np.float64)
+    if rewards.shape != values.shape:
+        rewards = per_step(rewards)
+    delta = rewards + discounts * non_terminal * next_values - values
     advantages = np.zeros_like(delta)
     running = np.zeros_like(values[0])
     for t in range(delta.shape[0] - 1, -1, -1):
@@ -145,9 +152,17 @@ class SMDPAdvantageEstimation(GeneralAdvantageEstimation):
                 discounts = step_discounts(convert_to_numpy(elapsed), self.gamma)
             else:
                 discounts = np.full(values.shape[0], self.gamma)
+            rewards = mb.get(AGENT_REWARDS)
+            if rewards is None:
+                rewards = mb[Columns.REWARDS]
+            elif flat(rewards).shape != values.shape:
+                raise ValueError(
+                    f"module {module_id!r}: {AGENT_REWARDS} of shape {flat(rewards).shape} do not match the "
+                    f"values {values.shape} (per-agent rewards need a value per agent: per_agent_values)"
+                )
             targets = smdp_value_targets(
                 values,
-                flat(mb[Columns.REWARDS]),
+                flat(rewards),
                 flat(mb[Columns.TERMINATEDS]),
                 flat(mb[Columns.TRUNCATEDS]),
                 discounts,

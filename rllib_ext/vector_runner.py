@@ -11,7 +11,11 @@ and replaces the loop:
   ``factory(env_config, num_envs) -> view`` with ``view.obs [K, ...]``,
   ``view.step(actions [K, ...]) -> (obs, rewards [K], terminated [K],
   truncated [K], infos)``, ``view.reset_one(k, seed)``) holds every copy's
-  observation in one array;
+  observation in one array; a view whose ``agent_rewards`` is an array
+  (``[K, N]`` after each step: a reward per agent of the joint sample) has it
+  stored with each step as the ``agent_rewards`` extra model output, which
+  :class:`rllib_ext.smdp.SMDPAdvantageEstimation` uses in place of the shared
+  reward;
 * one forward pass of the inference-only RLModule per step on all K copies,
   actions sampled from the module's exploration distribution in one call;
 * per copy, the step's arrays are appended to a segment (one append per copy
@@ -54,6 +58,7 @@ from ray.rllib.env.single_agent_episode import SingleAgentEpisode
 from ray.rllib.utils.metrics import SAMPLE_TIMER, WEIGHTS_SEQ_NO
 
 from rllib_ext import domains
+from rllib_ext.smdp import AGENT_REWARDS
 
 
 class _Segment:
@@ -68,6 +73,7 @@ class _Segment:
         "logp",
         "dist_inputs",
         "state_out",
+        "agent_rewards",
         "lookback",
         "ret",
         "length",
@@ -92,6 +98,7 @@ class _Segment:
         self.logp: list[float] = []
         self.dist_inputs: list[np.ndarray] = []
         self.state_out: list[dict[str, np.ndarray]] = []  # a stateful module's STATE_OUT after each step
+        self.agent_rewards: list[np.ndarray] = []  # a view with per-agent rewards: each step's [N]
         # a continued chunk of a stateful module's episode: the previous chunk's last step, kept as
         # a one-step lookback so RLlib's learner connector finds the state the chunk starts from
         self.lookback = lookback
@@ -109,6 +116,7 @@ class _Segment:
                 self.logp[-1],
                 self.dist_inputs[-1],
                 self.state_out[-1],
+                self.agent_rewards[-1] if self.agent_rewards else None,
             )
         return _Segment(
             self.obs[-1],
@@ -123,18 +131,21 @@ class _Segment:
     def episode(
         self, spaces: tuple[gym.Space, gym.Space], *, terminated: bool, truncated: bool, weights_seq_no: int
     ) -> SingleAgentEpisode:
-        obs, actions, rewards, logp, dist_inputs, state_out = (
+        obs, actions, rewards, logp, dist_inputs, state_out, agent_rewards = (
             self.obs,
             self.actions,
             self.rewards,
             self.logp,
             self.dist_inputs,
             self.state_out,
+            self.agent_rewards,
         )
         if self.lookback is not None:
             lb = self.lookback
             obs, actions, rewards, logp = [lb[0]] + obs, [lb[1]] + actions, [lb[2]] + rewards, [lb[3]] + logp
             dist_inputs, state_out = [lb[4]] + dist_inputs, [lb[5]] + state_out
+            if agent_rewards:
+                agent_rewards = [lb[6]] + agent_rewards
         extra = {
             Columns.ACTION_LOGP: logp,
             Columns.ACTION_DIST_INPUTS: dist_inputs,
@@ -142,6 +153,8 @@ class _Segment:
         }
         if state_out:
             extra[Columns.STATE_OUT] = state_out
+        if agent_rewards:
+            extra[AGENT_REWARDS] = agent_rewards
         episode = SingleAgentEpisode(
             id_=self.id_,
             observations=obs,
@@ -291,10 +304,13 @@ class VectorEnvRunner(SingleAgentEnvRunner):
         while steps < target_steps and episodes_done < target_episodes:
             actions, logp, dist_inputs = self._actions(explore)
             obs, rewards, terminated, truncated, infos = view.step(actions)
+            agent_rewards = getattr(view, "agent_rewards", None)
             for k in range(k_envs):
                 seg = self._segments[k]
                 seg.actions.append(actions[k])
                 seg.rewards.append(float(rewards[k]))
+                if agent_rewards is not None:
+                    seg.agent_rewards.append(agent_rewards[k].copy())
                 seg.logp.append(float(logp[k]))
                 seg.dist_inputs.append(dist_inputs[k])
                 if self._states is not None:

@@ -485,6 +485,38 @@ def build_graphs(config: MaintenanceConfig) -> Graphs:
     )
 
 
+def sole_cause(up: np.ndarray, levels: tuple[tuple[np.ndarray, np.ndarray], ...]) -> np.ndarray:
+    """For each asset, the one down asset among itself and everything it depends on, else -1.
+
+    ``up [N]`` bool (asset in service on its own), ``levels`` the dependency edges
+    of :attr:`Graphs.levels`. Asset ``j`` gets ``i`` when ``i`` is the only down
+    asset among ``j`` and its ancestors, so bringing ``i`` alone back up would
+    make ``j`` usable; ``-1`` when ``j`` is usable or has two or more down
+    ancestors. A dependency DAG (several parents per asset) is handled: the
+    smallest and the largest down id over the ancestors are propagated and the
+    set is one asset exactly when they agree.
+    """
+    n = up.shape[0]
+    ids = np.arange(n)
+    lo = np.where(up, n, ids)  # n: no down asset so far
+    hi = np.where(up, -1, ids)
+    for child, parent in levels:
+        np.minimum.at(lo, child, lo[parent])
+        np.maximum.at(hi, child, hi[parent])
+    return np.where(lo == hi, lo, -1)
+
+
+def difference_blame(up: np.ndarray, levels: tuple[tuple[np.ndarray, np.ndarray], ...]) -> np.ndarray:
+    """``[N]`` int: how many assets (itself included) would become usable if asset ``i`` alone came back up.
+
+    The availability part of asset ``i``'s difference reward: the shared reward
+    with ``i`` up minus the shared reward as it is, divided by ``beta``
+    (:meth:`MaintenanceCore.difference_rewards`). Zero for assets that are up.
+    """
+    cause = sole_cause(up, levels)
+    return np.bincount(cause[cause >= 0], minlength=up.shape[0])
+
+
 def _frozen(array: np.ndarray) -> np.ndarray:
     """Mark a cached array read-only so no caller can corrupt the cache."""
     array.flags.writeable = False
@@ -586,6 +618,7 @@ class MaintenanceCore:
         self.t = 0
         self._started = True
         self.last_cost = 0.0
+        self.last_costs = np.zeros(n)
         self.last_reward = 0.0
         self.last_availability = 1.0
         self.obs[:, 4:6] = 0.0
@@ -682,7 +715,8 @@ class MaintenanceCore:
         self.up, self.usable = up, usable
         self.requested, self.served = requested, served
 
-        cost = float(self._costs[a if c.charge_unserved else served_actions].sum())
+        self.last_costs = self._costs[a if c.charge_unserved else served_actions]
+        cost = float(self.last_costs.sum())
         n_usable = np.count_nonzero(usable)
         reward = -c.alpha * cost - c.beta * (self.num_assets - n_usable)
         self.t += 1
@@ -694,6 +728,20 @@ class MaintenanceCore:
             self.last_availability = np.count_nonzero(usable[self._service]) / self._service.size
         self._write_obs()
         return reward
+
+    def difference_rewards(self) -> np.ndarray:
+        """Each asset's difference reward for the last step, ``[N]`` float64 (``model.credit: difference``).
+
+        Asset ``i`` gets ``-alpha * cost_i - beta * blame_i``: its own visit's
+        cost, and the assets that are unusable only because ``i`` is down
+        (:func:`difference_blame`), i.e. the shared reward (eq. 3.11) minus the
+        shared reward had ``i`` been up and not visited. An asset's reward no
+        longer carries the noise of the other N - 1 assets' luck; an asset that
+        others depend on is charged for all of them.
+        """
+        c = self.config
+        blame = difference_blame(self.up, self.graphs.levels)
+        return -c.alpha * self.last_costs - c.beta * blame
 
     def _write_obs(self) -> None:
         """Refresh the dynamic columns of :attr:`obs` (sensor noise is drawn here)."""

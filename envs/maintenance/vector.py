@@ -5,7 +5,9 @@ Copies         ``num_envs`` independent networks, each a :class:`MaintenanceJoin
 Observation    ``[K, N, F]`` float32: copy ``k``'s network state, row ``i`` = asset ``i``'s
                local observation (so the global state is stored once per env step)
 Action         ``[K, N]`` integer action ids (validated per copy, errors name the copy and agent)
-Reward         ``[K]``: each copy's shared reward times ``reward_scale``
+Reward         ``[K]``: each copy's shared reward times ``reward_scale``; with
+               ``credit="difference"`` also :attr:`agent_rewards` ``[K, N]``, every
+               asset's difference reward of the step (see ``MaintenanceJointView``)
 Episode end    a copy is truncated after ``episode_length`` steps (terminated instead with
                ``time_limit_terminates=True``: what RLlib's multi-agent episode makes of the
                per-agent view's all-truncated end); it is NOT reset by :meth:`step` — call
@@ -38,6 +40,7 @@ class MaintenanceVectorEnv:
         num_envs: int,
         reward_scale: float = 1.0,
         time_limit_terminates: bool = False,
+        credit: str = "shared",
     ):
         if int(num_envs) != num_envs or num_envs < 1:
             raise ValueError(f"num_envs: {num_envs!r} must be an integer >= 1")
@@ -46,11 +49,17 @@ class MaintenanceVectorEnv:
         self.config = config
         self.num_envs = int(num_envs)
         self.time_limit_terminates = bool(time_limit_terminates)
-        self.views = [MaintenanceJointView(config, reward_scale=reward_scale) for _ in range(self.num_envs)]
+        self.views = [
+            MaintenanceJointView(config, reward_scale=reward_scale, credit=credit) for _ in range(self.num_envs)
+        ]
         self.single_observation_space: spaces.Box = self.views[0].observation_space
         self.single_action_space: spaces.MultiDiscrete = self.views[0].action_space
         n, f = self.single_observation_space.shape
         self.obs = np.zeros((self.num_envs, n, f), dtype=np.float32)
+        self.agent_rewards: np.ndarray | None = (
+            np.zeros((self.num_envs, n), dtype=np.float32) if credit == "difference" else None
+        )
+        """``credit="difference"``: the last step's per-asset rewards of every copy, ``[K, N]`` (else None)."""
 
     def reset_one(self, k: int, seed: int | None = None) -> np.ndarray:
         """Start copy ``k``'s next episode; returns its observation ``[N, F]`` (also written to :attr:`obs`)."""
@@ -86,6 +95,8 @@ class MaintenanceVectorEnv:
                 raise ValueError(f"copy {k}: {err}") from None
             self.obs[k] = obs
             rewards[k] = reward
+            if self.agent_rewards is not None:
+                self.agent_rewards[k] = view.agent_rewards
             truncated[k] = trunc
             infos.append(info)
         if self.time_limit_terminates:

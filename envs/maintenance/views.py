@@ -46,7 +46,12 @@ Joint view, :class:`MaintenanceJointView` (a gymnasium ``Env``): the whole
 network as one agent. Observation ``Box(N, F)`` (row ``i``: asset ``i``'s
 local observation, so the array is also the global state); action
 ``MultiDiscrete([7] * N)``; the same reward, seeding, truncation and
-end-of-episode metrics (in the info) as the per-agent view.
+end-of-episode metrics (in the info) as the per-agent view. With
+``credit="difference"`` it also keeps :attr:`~MaintenanceJointView.agent_rewards`
+after each step: every asset's difference reward
+(:meth:`~envs.maintenance.core.MaintenanceCore.difference_rewards`) times
+``reward_scale * N`` (so with the learner's default scale of ``1 / N`` they are
+unscaled); the shared reward it returns is unchanged.
 
 Both views validate actions: a non-integer or out-of-range action, an unknown
 agent or a missing one is a ``ValueError`` naming the agent and the value;
@@ -72,6 +77,9 @@ from envs.maintenance.evaluation import EpisodeRecorder
 
 #: Episode seeds are drawn below this bound from the view's seed stream.
 _SEED_BOUND = 2**31
+
+#: ``credit`` of the joint view: ``shared`` (eq. 3.11 only) or ``difference`` (also per-asset rewards).
+CREDITS = ("shared", "difference")
 
 
 def agent_ids(num_assets: int) -> list[str]:
@@ -274,10 +282,16 @@ class MaintenanceJointView(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, config: MaintenanceConfig | None = None, reward_scale: float = 1.0):
+    def __init__(self, config: MaintenanceConfig | None = None, reward_scale: float = 1.0, credit: str = "shared"):
+        if credit not in CREDITS:
+            raise ValueError(f"credit: {credit!r} is not one of {list(CREDITS)}")
         self.config = config or MaintenanceConfig()
         self.reward_scale = float(reward_scale)
+        self.credit = credit
         self.core = MaintenanceCore(self.config)
+        self.agent_rewards: np.ndarray | None = None
+        """``credit="difference"``: each asset's scaled difference reward of the last step, ``[N]``."""
+        self._agent_scale = self.reward_scale * self.config.num_assets
         n, f = self.config.num_assets, self.core.obs_dim
         self.possible_agents = agent_ids(n)
         self.observation_space = spaces.Box(-np.inf, np.inf, (n, f), np.float32)
@@ -302,6 +316,8 @@ class MaintenanceJointView(gym.Env):
         a = self.check_actions(action)
         raw = core.step(a)
         self.recorder.record(a, raw)
+        if self.credit == "difference":
+            self.agent_rewards = core.difference_rewards() * self._agent_scale
         done = core.done
         info = episode_metrics(self.recorder) if done else {}
         return core.obs.copy(), raw * self.reward_scale, False, done, info

@@ -90,6 +90,29 @@ def check_family(model, training, family) -> None:
         )
 
 
+def check_difference_credit(model, training, env_config) -> None:
+    """ConfigError naming the key where ``model.credit: difference`` cannot run.
+
+    The per-asset rewards live in the vector view (``envs.maintenance.vector``) and reach the
+    learner through the vector sampler's joint samples, with a value per asset: per-agent semantics
+    on ``training.sampler: vector``, and a critic that gives one value per node.
+    """
+    if training.sampler != "vector" or training.agent_view == "joint":
+        raise ConfigError(
+            "model.credit: 'difference' trains on training.sampler: 'vector' with training.agent_view: "
+            f"'per_agent' (got sampler {training.sampler!r}, agent_view {training.agent_view!r})"
+        )
+    if model.critic == "maac":
+        raise ConfigError(
+            "model.credit: 'difference' needs a value per asset: model.critic convmaac (one per node) or iac, "
+            "not maac (one value of the whole network's positions)"
+        )
+    if model.critic_lstm and model.critic == "convmaac":
+        raise ConfigError("model.critic_lstm: not supported with model.credit: 'difference' and convmaac yet")
+    if env_config.family is not None:
+        raise ConfigError("model.credit: 'difference' does not train on a family (env.config.family) yet")
+
+
 def default_reward_scale(scale: float | None, env_config) -> float:
     """``algorithm.reward_scale``; by default 1/N, or 1 on a family (its view divides by each draw's N)."""
     if scale is not None:
@@ -135,6 +158,8 @@ def build_config(experiment: exp_mod.Experiment):
             "model.actor: 'graph' reads the whole network at once: train it with training.sampler: 'vector' "
             "(or training.agent_view: 'joint'), not the per-agent view"
         )
+    if model.credit == "difference":
+        check_difference_credit(model, training, experiment.env.config)
     if vector and training.fault_injection_step is not None:
         raise ConfigError("training.fault_injection_step: not supported with training.sampler: 'vector'")
     if vector and not joint and algo.name != "a2c":
@@ -145,9 +170,11 @@ def build_config(experiment: exp_mod.Experiment):
     env_name = register_joint() if (joint or vector) else register()
     config_class = learners.ALGORITHMS[algo.name][1]
     env_config = experiment.env.config
-    wrapper = {"reward_scale": default_reward_scale(algo.reward_scale, env_config)}
+    wrapper: dict[str, object] = {"reward_scale": default_reward_scale(algo.reward_scale, env_config)}
     if env_config.family is not None and model.critic == "convmaac":
         wrapper["family_state"] = True  # the critic reads each sample's own network
+    if model.credit == "difference":
+        wrapper["credit"] = "difference"  # the vector view keeps every asset's difference reward
     if vector and not joint:
         # per-agent semantics: RLlib's MultiAgentEpisode turns the per-agent view's all-truncated end into
         # termination (no bootstrap at the time limit); the vector sampler's episodes end the same way
@@ -171,7 +198,7 @@ def build_config(experiment: exp_mod.Experiment):
     if vector and not joint:
         # per-agent semantics on joint samples: the A2C loss averages over assets, as the per-agent view does
         extra: dict[str, object] = {"per_agent_mean": env_config.num_assets}
-        if model.critic == "iac":
+        if model.critic == "iac" or model.credit == "difference":
             extra["per_agent_values"] = True  # [B, N] values: GAE per asset (rllib_ext.smdp)
         config.learners(learner_config_dict={**config.learner_config_dict, **extra})
     if not (joint or vector):

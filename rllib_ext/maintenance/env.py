@@ -41,9 +41,20 @@ WRAPPER_KEYS = (
     "local_only",
     "family_state",
     "time_limit_terminates",
+    "credit",
     "_fault_injection_step",
     "_fault_injection_marker",
 )
+
+
+def shared_credit_only(options: dict[str, Any], where: str) -> None:
+    """ValueError unless the ``credit`` wrapper option is absent or ``shared``: only the vector view hands out
+    per-asset rewards, and an adapter that cannot must not drop them silently."""
+    credit = options.get("credit", "shared")
+    if credit != "shared":
+        raise ValueError(
+            f"credit: {credit!r} needs per-asset rewards, which {where} cannot hand out (use the vector sampler)"
+        )
 
 
 def parse_env_config(config: dict[str, Any] | MaintenanceConfig | None) -> tuple[MaintenanceConfig, dict[str, Any]]:
@@ -75,6 +86,7 @@ class MaintenanceMultiAgentEnv(MultiAgentEnv):
     def __init__(self, config: dict[str, Any] | MaintenanceConfig | None = None):
         super().__init__()
         self.env_config, options = parse_env_config(config)
+        shared_credit_only(options, "the per-agent view")
         self.view = MaintenanceAgentView(
             self.env_config,
             reward_scale=options.get("reward_scale", 1.0),
@@ -143,6 +155,7 @@ class MaintenanceJointEnv(MaintenanceJointView):
 
     def __init__(self, config: dict[str, Any] | MaintenanceConfig | None = None):
         env_config, options = parse_env_config(config)
+        shared_credit_only(options, "the joint view through RLlib's runner")
         super().__init__(env_config, reward_scale=options.get("reward_scale", 1.0))
         self.env_config = env_config
 

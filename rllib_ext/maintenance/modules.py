@@ -231,6 +231,8 @@ class MaintenanceActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
         model = self.settings = settings.model
         self.critic_type = model.critic
         self.actor_type = model.actor
+        # model.credit: difference with the GCN critic: one value per node (JointMaintenanceActorCritic)
+        self.node_values = model.credit == "difference" and model.critic == "convmaac"
         obs_dim = settings.obs_dim
         n = self.num_assets = settings.num_assets
         actor_hidden = list(model.actor_hidden)
@@ -280,7 +282,9 @@ class MaintenanceActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
                 out = critic_hidden[-1]
             else:
                 body = GraphEncoder(node_dim, n, edge_index, critic_hidden[0], model.gcn_hidden, impl=model.gcn_impl)
-                critic["body"] = nn.Sequential(body, mlp([body.out_dim] + critic_hidden))
+                # credit: difference reads each node's embedding beside the network's mean
+                width = body.out_dim * (2 if self.node_values else 1)
+                critic["body"] = nn.Sequential(body, mlp([width] + critic_hidden))
                 out = critic_hidden[-1]
             if self.critic_lstm:
                 critic["lstm"] = nn.LSTM(out, self.lstm_cell_size, num_layers=2, batch_first=True)
@@ -347,6 +351,11 @@ class MaintenanceActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
     # -------------------------------------------------------------- critic
     def compute_values(self, batch: dict[str, Any], embeddings: Any = None) -> torch.Tensor:
         obs = batch[Columns.OBS]
+        if self.node_values:
+            raise ValueError(
+                "model.credit: 'difference' gives one value per node of a joint sample; the per-agent view's "
+                "rows have none (train with training.sampler: vector)"
+            )
         if self.critic_type == "iac":
             x = obs["obs"]
             lead = x.shape[:-1]
@@ -485,7 +494,19 @@ class JointMaintenanceActorCritic(MaintenanceActorCritic):
             return super().compute_values(batch, embeddings)
         if self.critic_type == "iac":
             return self._asset_values(obs)
+        if self.node_values:
+            return self._node_values(obs)
         return super().compute_values({Columns.OBS: {"obs": obs, "state": obs}}, embeddings)
+
+    def _node_values(self, obs: torch.Tensor) -> torch.Tensor:
+        """convMAAC with ``model.credit: difference`` on joint rows ``[B, (T,) N, F]``: node ``i``'s value from
+        its GCN embedding beside the mean over the network's nodes, ``[B, (T,) N]``."""
+        encoder, head = self.critic["body"]
+        state = obs[..., : self.critic_node_dim]
+        lead = state.shape[:-1]
+        h = encoder.node_embeddings(state.reshape(-1, *state.shape[-2:]))  # [B*, N, H]
+        h = torch.cat([h, h.mean(dim=1, keepdim=True).expand_as(h)], dim=-1)
+        return self.critic["value"](head(h)).reshape(lead)
 
     def _asset_values(self, obs: torch.Tensor) -> torch.Tensor:
         """IAC on joint rows ``[B, (T,) N, F]``: each asset's value from its own row, ``[B, (T,) N]``; with

@@ -1,0 +1,98 @@
+"""Difference rewards (``model.credit: difference``): each asset's share of the shared reward.
+
+Asset ``i``'s difference reward is the shared reward (eq. 3.11) minus the shared reward had ``i``
+been up and not visited. The counterfactual is checked by recomputing availability with ``i``
+brought up, on trees, stars, a DAG with several parents per asset and a network without
+dependencies.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from envs.maintenance.core import MaintenanceConfig, MaintenanceCore, build_graphs, difference_blame, sole_cause
+from envs.maintenance.vector import MaintenanceVectorEnv
+from envs.maintenance.views import MaintenanceJointView
+
+DAG = MaintenanceConfig(
+    topology="custom",
+    num_assets=7,
+    dependencies=((1, 0), (2, 0), (3, 1), (3, 2), (4, 3), (5, 2), (5, 1), (6, 4)),
+)
+NETWORKS = [
+    MaintenanceConfig(topology="tree", num_assets=40, branching=3),
+    MaintenanceConfig(topology="star", num_assets=9),
+    MaintenanceConfig(topology="complete", num_assets=9),
+    DAG,
+]
+
+
+def _usable(up: np.ndarray, levels) -> int:
+    usable = up.copy()
+    for child, parent in levels:
+        usable[child[~usable[parent]]] = False
+    return int(usable.sum())
+
+
+@pytest.mark.parametrize("config", NETWORKS, ids=lambda c: c.topology)
+def test_blame_counts_the_assets_that_bringing_one_asset_up_would_restore(config):
+    levels = build_graphs(config).levels
+    n = config.num_assets
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        up = rng.random(n) < rng.uniform(0.3, 0.95)
+        base = _usable(up, levels)
+        want = [_usable(np.where(np.arange(n) == i, True, up), levels) - base for i in range(n)]
+        np.testing.assert_array_equal(difference_blame(up, levels), want)
+
+
+def test_an_asset_with_two_down_ancestors_is_nobodys_alone():
+    levels = build_graphs(DAG).levels
+    up = np.ones(7, dtype=bool)
+    up[[1, 2]] = False  # 3 and 5 depend on both; 4 and 6 through 3
+    cause = sole_cause(up, levels)
+    assert cause[1] == 1 and cause[2] == 2
+    assert (cause[[3, 4, 5, 6]] == -1).all()
+    up[2] = True  # now 1 alone holds 3, 4, 5 and 6 down
+    np.testing.assert_array_equal(difference_blame(up, levels), [0, 5, 0, 0, 0, 0, 0])
+
+
+def test_difference_rewards_are_the_shared_reward_minus_its_counterfactual():
+    config = MaintenanceConfig(topology="tree", num_assets=30, branching=3, crew_limit=5, alpha=0.7, beta=1.3)
+    core = MaintenanceCore(config)
+    core.reset(11)
+    rng = np.random.default_rng(0)
+    levels = build_graphs(config).levels
+    seen_blame = False
+    for _ in range(config.episode_length):
+        actions = rng.integers(0, 7, size=30) * (rng.random(30) < 0.3)
+        reward = core.step(actions)
+        got = core.difference_rewards()
+        for i in range(30):
+            up = core.up.copy()
+            up[i] = True
+            counterfactual = -config.alpha * (core.last_costs.sum() - core.last_costs[i])
+            counterfactual -= config.beta * (30 - _usable(up, levels))
+            assert got[i] == pytest.approx(reward - counterfactual)
+        seen_blame |= bool((got < -config.alpha * core.last_costs - 1e-9).any())
+    assert seen_blame  # some asset was charged for others it held down
+
+
+def test_the_joint_and_vector_views_hand_out_the_scaled_difference_rewards():
+    config = MaintenanceConfig(topology="tree", num_assets=13, branching=3, crew_limit=3)
+    view = MaintenanceJointView(config, reward_scale=0.5, credit="difference")
+    vec = MaintenanceVectorEnv(config, 2, reward_scale=0.5, credit="difference")
+    view.reset(seed=3)
+    vec.reset([3, 4])
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        actions = rng.integers(0, 7, size=(2, 13))
+        _, shared, *_ = view.step(actions[0])
+        _, vec_shared, *_ = vec.step(actions)
+        np.testing.assert_allclose(view.agent_rewards, view.core.difference_rewards() * 0.5 * 13)
+        np.testing.assert_allclose(vec.agent_rewards[0], view.agent_rewards, rtol=1e-6)
+        assert vec_shared[0] == pytest.approx(shared)  # the shared reward is unchanged
+    assert MaintenanceVectorEnv(config, 2).agent_rewards is None
+    with pytest.raises(ValueError, match="credit: 'own'"):
+        MaintenanceJointView(config, credit="own")
