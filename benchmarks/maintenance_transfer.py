@@ -21,8 +21,8 @@ every policy on every target, per training network and seed) and the exported
 actors under ``artefacts/<label>/seed<N>/``; ``run --add`` adds rows to it (new labels only, the same
 test episodes; the rows and heuristics already there are kept as they are). ``family`` labels a sweep
 trained on a family of networks (``env.config.family``, ``transfer_family.yaml``); ``DIR@ITERATION`` evaluates each
-trial's checkpoint of that iteration rather than its latest (a sweep trained on in parts), ``DIR@val`` (a family-trained
-sweep) each trial's kept checkpoint chosen on validation episodes of its family
+trial's checkpoint of that iteration rather than its latest (a sweep trained on in parts), ``DIR@val`` each trial's kept
+checkpoint chosen on validation episodes of its training network or family
 (:func:`family_checkpoint_on_validation`); ``progress`` runs every kept checkpoint of a
 sweep greedily on its training network beside preventive (the training curve of the
 policy that would be deployed; ``progress.json`` and ``progress.png``); ``report`` rewrites
@@ -127,7 +127,7 @@ def run(sources: list[tuple[str, Path, int | str | None]], episodes: int, add: b
             # the checkpoint of iteration `at` (default: the latest) and the training rows up to it, one per
             # iteration (a resumed trial logs again the iterations after its checkpoint; the last row counts)
             chosen = None
-            if at == "val":  # each trial's checkpoint chosen on validation episodes of its family
+            if at == "val":  # each trial's checkpoint chosen on validation episodes of its network or family
                 checkpoint, iteration, chosen = family_checkpoint_on_validation(params.parent, family_episodes)
             else:
                 try:
@@ -289,11 +289,12 @@ def choose_on_validation(trials: list[dict]) -> dict:
 
 
 def family_validation_episodes(env_config) -> dict:
-    """The validation episodes of a family (the same for every checkpoint of every trial of a sweep) and
-    preventive's score on them.
+    """The validation episodes of a sweep (the same for every checkpoint of every trial) and preventive's
+    score on them.
 
-    Episode ``k`` of ``VAL_EPISODES`` runs on a network drawn from ``env_config.family`` with
-    ``numpy.random.default_rng(VAL_SEED + k)`` and the episode seed ``episode_seeds(VAL_SEED, ...)[k]``.
+    Episode ``k`` of ``VAL_EPISODES`` runs with the episode seed ``episode_seeds(VAL_SEED, ...)[k]`` on a
+    network drawn from ``env_config.family`` with ``numpy.random.default_rng(VAL_SEED + k)``, or, for a
+    sweep trained on one network, on that network. The test episodes (``EVAL_SEED``) are never among them.
     """
     import numpy as np
 
@@ -303,8 +304,9 @@ def family_validation_episodes(env_config) -> dict:
 
     family = env_config.family
     if family is None:
-        raise SystemExit("@val chooses among the checkpoints of a family-trained sweep only")
-    networks = [family.draw(env_config, np.random.default_rng(VAL_SEED + k)) for k in range(VAL_EPISODES)]
+        networks = [env_config] * VAL_EPISODES
+    else:
+        networks = [family.draw(env_config, np.random.default_rng(VAL_SEED + k)) for k in range(VAL_EPISODES)]
     episodes = {
         "networks": networks,
         "seeds": episode_seeds(VAL_SEED, VAL_EPISODES),
@@ -331,7 +333,7 @@ def _family_score(episodes: dict, policy_for) -> dict[str, float]:
 
 
 def family_checkpoint_on_validation(trial_dir: Path, episodes: dict) -> tuple[Path, int, dict]:
-    """A family-trained trial's kept checkpoint chosen on its family's validation episodes
+    """A trial's kept checkpoint chosen on its sweep's validation episodes
     (:func:`family_validation_episodes`): the highest mean availability among those at no more visits per
     asset than preventive, else the highest availability. Returns (checkpoint, iteration, the record)."""
     import tempfile
@@ -365,7 +367,7 @@ def family_checkpoint_on_validation(trial_dir: Path, episodes: dict) -> tuple[Pa
     )
     record["chosen"] = int(chosen)
     record["chosen_among"] = "checkpoints at no more visits than preventive" if feasible else "all (none feasible)"
-    print(f"{trial_dir.name}: chose iteration {chosen} on family validation episodes", file=sys.stderr)
+    print(f"{trial_dir.name}: chose iteration {chosen} on validation episodes", file=sys.stderr)
     return kept[int(chosen)], int(chosen), record
 
 
@@ -376,11 +378,18 @@ def checkpoint_validation_table(raw: dict) -> str:
         mine = sorted((t for t in raw["trials"] if t["row"] == label), key=lambda t: t["seed"])
         first = mine[0]["checkpoint_validation"]
         its = sorted({int(i) for t in mine for i in t["checkpoint_validation"]["checkpoints"]})
+        sizes = first["sizes"]
+        if min(sizes) == max(sizes):  # a sweep trained on one network
+            where = f"the training network (episode seeds from {first['seed']}, {sizes[0]} assets)"
+        else:
+            where = (
+                f"the training family (networks drawn with seeds from {first['seed']}, "
+                f"sizes {min(sizes)}–{max(sizes)})"
+            )
         lines += [
             "",
             f"Checkpoint chosen on validation for the row {row_title(raw, label)}: per seed, each kept checkpoint on "
-            f"{first['episodes']} validation episodes of the training family (networks drawn with seeds from "
-            f"{first['seed']}, sizes {min(first['sizes'])}–{max(first['sizes'])}), availability / visits per asset "
+            f"{first['episodes']} validation episodes of {where}, availability / visits per asset "
             "per step; chosen: the highest availability at no more visits than preventive (bold).",
             "",
             "| iteration | " + " | ".join(f"seed {t['seed']}" for t in mine) + " |",
@@ -764,8 +773,8 @@ def main() -> int:
         metavar="TRAINED_ON[+TAG]=EXPERIMENT_DIR[@ITERATION]",
         help="a finished sweep labelled by the network it was trained on and an optional row tag, "
         "e.g. star-9=results/transfer_star star-9+graph=results/transfer_star_graph; @ITERATION runs "
-        "each trial's checkpoint of that iteration instead of its latest; @val (a family-trained sweep) the one "
-        "chosen on validation episodes of its family",
+        "each trial's checkpoint of that iteration instead of its latest; @val the one chosen on validation "
+        "episodes of its training network (or family)",
     )
     p.add_argument("--episodes", type=int, default=20, help="evaluation episodes per policy and target")
     p.add_argument(
