@@ -383,8 +383,7 @@ def checkpoint_validation_table(raw: dict) -> str:
             where = f"the training network (episode seeds from {first['seed']}, {sizes[0]} assets)"
         else:
             where = (
-                f"the training family (networks drawn with seeds from {first['seed']}, "
-                f"sizes {min(sizes)}–{max(sizes)})"
+                f"the training family (networks drawn with seeds from {first['seed']}, sizes {min(sizes)}–{max(sizes)})"
             )
         lines += [
             "",
