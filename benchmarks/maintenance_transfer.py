@@ -23,7 +23,7 @@ test episodes; the rows and heuristics already there are kept as they are). ``fa
 trained on a family of networks (``env.config.family``, ``transfer_family.yaml``); ``DIR@ITERATION`` evaluates each
 trial's checkpoint of that iteration rather than its latest (a sweep trained on in parts), ``DIR@val`` each trial's kept
 checkpoint chosen on validation episodes of its training network or family
-(:func:`family_checkpoint_on_validation`); ``progress`` runs every kept checkpoint of a
+(:func:`checkpoint_on_validation`); ``progress`` runs every kept checkpoint of a
 sweep greedily on its training network beside preventive (the training curve of the
 policy that would be deployed; ``progress.json`` and ``progress.png``); ``report`` rewrites
 the tables in ``docs/results/maintenance_transfer.md`` from them (``--check``: exit 1 when the
@@ -117,7 +117,7 @@ def run(sources: list[tuple[str, Path, int | str | None]], episodes: int, add: b
             raise SystemExit(f"{exp_dir}: no trials (params.json) found")
         setup = yaml.safe_load((exp_dir / "coopmarl_experiment.yaml").read_text())
         if at == "val":  # one set of validation episodes for every trial of the sweep
-            family_episodes = family_validation_episodes(
+            val_episodes = validation_episodes(
                 from_mapping(MaintenanceConfig, setup["env"]["config"], prefix="env.config")
             )
         for params in found:
@@ -128,7 +128,7 @@ def run(sources: list[tuple[str, Path, int | str | None]], episodes: int, add: b
             # iteration (a resumed trial logs again the iterations after its checkpoint; the last row counts)
             chosen = None
             if at == "val":  # each trial's checkpoint chosen on validation episodes of its network or family
-                checkpoint, iteration, chosen = family_checkpoint_on_validation(params.parent, family_episodes)
+                checkpoint, iteration, chosen = checkpoint_on_validation(params.parent, val_episodes)
             else:
                 try:
                     checkpoint, iteration = checkpoint_of_iteration(params.parent, at)
@@ -288,7 +288,7 @@ def choose_on_validation(trials: list[dict]) -> dict:
     return out
 
 
-def family_validation_episodes(env_config) -> dict:
+def validation_episodes(env_config) -> dict:
     """The validation episodes of a sweep (the same for every checkpoint of every trial) and preventive's
     score on them.
 
@@ -332,9 +332,9 @@ def _family_score(episodes: dict, policy_for) -> dict[str, float]:
     }
 
 
-def family_checkpoint_on_validation(trial_dir: Path, episodes: dict) -> tuple[Path, int, dict]:
+def checkpoint_on_validation(trial_dir: Path, episodes: dict) -> tuple[Path, int, dict]:
     """A trial's kept checkpoint chosen on its sweep's validation episodes
-    (:func:`family_validation_episodes`): the highest mean availability among those at no more visits per
+    (:func:`validation_episodes`): the highest mean availability among those at no more visits per
     asset than preventive, else the highest availability. Returns (checkpoint, iteration, the record)."""
     import tempfile
 

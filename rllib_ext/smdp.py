@@ -152,17 +152,16 @@ class SMDPAdvantageEstimation(GeneralAdvantageEstimation):
                 discounts = step_discounts(convert_to_numpy(elapsed), self.gamma)
             else:
                 discounts = np.full(values.shape[0], self.gamma)
-            rewards = mb.get(AGENT_REWARDS)
-            if rewards is None:
-                rewards = mb[Columns.REWARDS]
-            elif flat(rewards).shape != values.shape:
+            agent_rewards = mb.get(AGENT_REWARDS)
+            rewards = flat(mb[Columns.REWARDS] if agent_rewards is None else agent_rewards)
+            if agent_rewards is not None and rewards.shape != values.shape:
                 raise ValueError(
-                    f"module {module_id!r}: {AGENT_REWARDS} of shape {flat(rewards).shape} do not match the "
+                    f"module {module_id!r}: {AGENT_REWARDS} of shape {rewards.shape} do not match the "
                     f"values {values.shape} (per-agent rewards need a value per agent: per_agent_values)"
                 )
             targets = smdp_value_targets(
                 values,
-                flat(rewards),
+                rewards,
                 flat(mb[Columns.TERMINATEDS]),
                 flat(mb[Columns.TRUNCATEDS]),
                 discounts,
