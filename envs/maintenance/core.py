@@ -101,6 +101,7 @@ ACTION_OPS = np.array(
 )
 _REPLACE_MASK = ACTION_OPS == _REPLACE  # [7, 2] bool
 _REPAIR_MASK = ACTION_OPS == _REPAIR
+_MAINTAINED_MASK = _REPLACE_MASK | _REPAIR_MASK
 #: Replacement action for each (replace c1?, replace c2?) pair.
 REPLACE_ACTION = np.array([[0, 3], [1, 4]], dtype=np.int64)
 #: Repair action for each (repair c1?, repair c2?) pair.
@@ -615,6 +616,7 @@ class MaintenanceCore:
         self.usable = np.ones(n, dtype=bool)
         self.requested = np.zeros(n, dtype=bool)
         self.served = np.zeros(n, dtype=bool)
+        self.last_actions = np.zeros(n, dtype=np.int64)
         self.t = 0
         self._started = True
         self.last_cost = 0.0
@@ -713,7 +715,7 @@ class MaintenanceCore:
                 if blocked.size:
                     usable[blocked] = False
         self.up, self.usable = up, usable
-        self.requested, self.served = requested, served
+        self.requested, self.served, self.last_actions = requested, served, a.copy()
 
         self.last_costs = self._costs[a if c.charge_unserved else served_actions]
         cost = float(self.last_costs.sum())
@@ -729,7 +731,7 @@ class MaintenanceCore:
         self._write_obs()
         return reward
 
-    def difference_rewards(self) -> np.ndarray:
+    def difference_rewards(self, crews: bool = False) -> np.ndarray:
         """Each asset's difference reward for the last step, ``[N]`` float64 (``model.credit: difference``).
 
         Asset ``i`` gets ``-alpha * cost_i - beta * blame_i``: its own visit's
@@ -738,10 +740,39 @@ class MaintenanceCore:
         shared reward had ``i`` been up and not visited. An asset's reward no
         longer carries the noise of the other N - 1 assets' luck; an asset that
         others depend on is charged for all of them.
+
+        ``crews=True`` (``model.credit: crew_difference``) also charges a served
+        request for the crew it took when requests exceeded ``crew_limit``: had
+        ``i`` not asked, its crew would have gone to one of the waiting (requested,
+        unserved) assets, uniformly at random. Every served asset is charged the
+        mean over the waiting assets ``j`` of what serving ``j`` would have added
+        to this step's shared reward: ``beta * blame_j`` when ``j`` is down and its
+        requested operation covers every failed component of it (to first order:
+        the maintained components are taken to survive the step's wear, the rest
+        to fail as they did), less ``alpha * cost_j`` when unserved requests are
+        not charged (``charge_unserved: false``).
         """
         c = self.config
         blame = difference_blame(self.up, self.graphs.levels)
-        return -c.alpha * self.last_costs - c.beta * blame
+        rewards = -c.alpha * self.last_costs - c.beta * blame
+        if crews:
+            rewards -= self.crew_charge(blame)
+        return rewards
+
+    def crew_charge(self, blame: np.ndarray) -> np.ndarray:
+        """``[N]``: what each served request cost the waiting ones, given this step's :func:`difference_blame`."""
+        waiting = np.flatnonzero(self.requested & ~self.served)
+        charge = np.zeros(self.num_assets)
+        if waiting.size == 0:
+            return charge
+        c = self.config
+        covered = _MAINTAINED_MASK[self.last_actions[waiting]]  # [W, 2] components the waiting request would maintain
+        fixable = ~self.up[waiting] & ~(self.failed[waiting] & ~covered).any(axis=1)
+        gain = c.beta * blame[waiting] * fixable
+        if not c.charge_unserved:
+            gain = gain - c.alpha * self._costs[self.last_actions[waiting]]
+        charge[self.served] = gain.mean()
+        return charge
 
     def _write_obs(self) -> None:
         """Refresh the dynamic columns of :attr:`obs` (sensor noise is drawn here)."""

@@ -6,7 +6,7 @@ Observation    ``[K, N, F]`` float32: copy ``k``'s network state, row ``i`` = as
                local observation (so the global state is stored once per env step)
 Action         ``[K, N]`` integer action ids (validated per copy, errors name the copy and agent)
 Reward         ``[K]``: each copy's shared reward times ``reward_scale``; with
-               ``credit="difference"`` also :attr:`agent_rewards` ``[K, N]``, every
+               ``credit="difference"`` or ``"crew_difference"`` also :attr:`agent_rewards` ``[K, N]``, every
                asset's difference reward of the step (see ``MaintenanceJointView``)
 Episode end    a copy is truncated after ``episode_length`` steps (terminated instead with
                ``time_limit_terminates=True``: what RLlib's multi-agent episode makes of the
@@ -57,9 +57,9 @@ class MaintenanceVectorEnv:
         n, f = self.single_observation_space.shape
         self.obs = np.zeros((self.num_envs, n, f), dtype=np.float32)
         self.agent_rewards: np.ndarray | None = (
-            np.zeros((self.num_envs, n), dtype=np.float32) if credit == "difference" else None
+            np.zeros((self.num_envs, n), dtype=np.float32) if credit != "shared" else None
         )
-        """``credit="difference"``: the last step's per-asset rewards of every copy, ``[K, N]`` (else None)."""
+        """``credit`` other than ``shared``: the last step's per-asset rewards of every copy, ``[K, N]`` (else None)."""
 
     def reset_one(self, k: int, seed: int | None = None) -> np.ndarray:
         """Start copy ``k``'s next episode; returns its observation ``[N, F]`` (also written to :attr:`obs`)."""

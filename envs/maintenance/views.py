@@ -47,9 +47,9 @@ network as one agent. Observation ``Box(N, F)`` (row ``i``: asset ``i``'s
 local observation, so the array is also the global state); action
 ``MultiDiscrete([7] * N)``; the same reward, seeding, truncation and
 end-of-episode metrics (in the info) as the per-agent view. With
-``credit="difference"`` it also keeps :attr:`~MaintenanceJointView.agent_rewards`
-after each step: every asset's difference reward
-(:meth:`~envs.maintenance.core.MaintenanceCore.difference_rewards`) times
+``credit="difference"`` (or ``"crew_difference"``) it also keeps
+:attr:`~MaintenanceJointView.agent_rewards` after each step: every asset's difference reward
+(:meth:`~envs.maintenance.core.MaintenanceCore.difference_rewards`, crew-aware for the second) times
 ``reward_scale * N`` (so with the learner's default scale of ``1 / N`` they are
 unscaled); the shared reward it returns is unchanged.
 
@@ -78,8 +78,9 @@ from envs.maintenance.evaluation import EpisodeRecorder
 #: Episode seeds are drawn below this bound from the view's seed stream.
 _SEED_BOUND = 2**31
 
-#: ``credit`` of the joint view: ``shared`` (eq. 3.11 only) or ``difference`` (also per-asset rewards).
-CREDITS = ("shared", "difference")
+#: ``credit`` of the joint view: ``shared`` (eq. 3.11 only), ``difference`` (also per-asset rewards) or
+#: ``crew_difference`` (per-asset rewards that also charge a served request for the crew it took).
+CREDITS = ("shared", "difference", "crew_difference")
 
 
 def agent_ids(num_assets: int) -> list[str]:
@@ -290,7 +291,7 @@ class MaintenanceJointView(gym.Env):
         self.credit = credit
         self.core = MaintenanceCore(self.config)
         self.agent_rewards: np.ndarray | None = None
-        """``credit="difference"``: each asset's scaled difference reward of the last step, ``[N]``."""
+        """``credit`` other than ``shared``: each asset's scaled difference reward of the last step, ``[N]``."""
         self._agent_scale = self.reward_scale * self.config.num_assets
         n, f = self.config.num_assets, self.core.obs_dim
         self.possible_agents = agent_ids(n)
@@ -316,8 +317,8 @@ class MaintenanceJointView(gym.Env):
         a = self.check_actions(action)
         raw = core.step(a)
         self.recorder.record(a, raw)
-        if self.credit == "difference":
-            self.agent_rewards = core.difference_rewards() * self._agent_scale
+        if self.credit != "shared":
+            self.agent_rewards = core.difference_rewards(crews=self.credit == "crew_difference") * self._agent_scale
         done = core.done
         info = episode_metrics(self.recorder) if done else {}
         return core.obs.copy(), raw * self.reward_scale, False, done, info

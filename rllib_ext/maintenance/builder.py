@@ -91,7 +91,7 @@ def check_family(model, training, family) -> None:
 
 
 def check_difference_credit(model, training, env_config) -> None:
-    """ConfigError naming the key where ``model.credit: difference`` cannot run.
+    """ConfigError naming the key where ``model.credit`` (``difference`` or ``crew_difference``) cannot run.
 
     The per-asset rewards live in the vector view (``envs.maintenance.vector``) and reach the
     learner through the vector sampler's joint samples, with a value per asset: per-agent semantics
@@ -99,18 +99,18 @@ def check_difference_credit(model, training, env_config) -> None:
     """
     if training.sampler != "vector" or training.agent_view == "joint":
         raise ConfigError(
-            "model.credit: 'difference' trains on training.sampler: 'vector' with training.agent_view: "
+            f"model.credit: {model.credit!r} trains on training.sampler: 'vector' with training.agent_view: "
             f"'per_agent' (got sampler {training.sampler!r}, agent_view {training.agent_view!r})"
         )
     if model.critic == "maac":
         raise ConfigError(
-            "model.credit: 'difference' needs a value per asset: model.critic convmaac (one per node) or iac, "
+            f"model.credit: {model.credit!r} needs a value per asset: model.critic convmaac (one per node) or iac, "
             "not maac (one value of the whole network's positions)"
         )
     if model.critic_lstm and model.critic == "convmaac":
-        raise ConfigError("model.critic_lstm: not supported with model.credit: 'difference' and convmaac yet")
+        raise ConfigError(f"model.critic_lstm: not supported with model.credit: {model.credit!r} and convmaac yet")
     if env_config.family is not None:
-        raise ConfigError("model.credit: 'difference' does not train on a family (env.config.family) yet")
+        raise ConfigError(f"model.credit: {model.credit!r} does not train on a family (env.config.family) yet")
 
 
 def default_reward_scale(scale: float | None, env_config) -> float:
@@ -158,7 +158,7 @@ def build_config(experiment: exp_mod.Experiment):
             "model.actor: 'graph' reads the whole network at once: train it with training.sampler: 'vector' "
             "(or training.agent_view: 'joint'), not the per-agent view"
         )
-    if model.credit == "difference":
+    if model.credit != "shared":
         check_difference_credit(model, training, experiment.env.config)
     if vector and training.fault_injection_step is not None:
         raise ConfigError("training.fault_injection_step: not supported with training.sampler: 'vector'")
@@ -173,8 +173,8 @@ def build_config(experiment: exp_mod.Experiment):
     wrapper: dict[str, object] = {"reward_scale": default_reward_scale(algo.reward_scale, env_config)}
     if env_config.family is not None and model.critic == "convmaac":
         wrapper["family_state"] = True  # the critic reads each sample's own network
-    if model.credit == "difference":
-        wrapper["credit"] = "difference"  # the vector view keeps every asset's difference reward
+    if model.credit != "shared":
+        wrapper["credit"] = model.credit  # the vector view keeps every asset's difference reward
     if vector and not joint:
         # per-agent semantics: RLlib's MultiAgentEpisode turns the per-agent view's all-truncated end into
         # termination (no bootstrap at the time limit); the vector sampler's episodes end the same way
@@ -198,7 +198,7 @@ def build_config(experiment: exp_mod.Experiment):
     if vector and not joint:
         # per-agent semantics on joint samples: the A2C loss averages over assets, as the per-agent view does
         extra: dict[str, object] = {"per_agent_mean": env_config.num_assets}
-        if model.critic == "iac" or model.credit == "difference":
+        if model.critic == "iac" or model.credit != "shared":
             extra["per_agent_values"] = True  # [B, N] values: GAE per asset (rllib_ext.smdp)
         config.learners(learner_config_dict={**config.learner_config_dict, **extra})
     if not (joint or vector):

@@ -57,13 +57,15 @@ class MaintenanceModelSection:
     the network graph with self loops, ReLU): a node hears its ``graph_rounds``-hop neighbourhood."""
     max_seq_len: int = 20
     """Length of the sequences the LSTM is trained on."""
-    credit: Literal["shared", "difference"] = "shared"
+    credit: Literal["shared", "difference", "crew_difference"] = "shared"
     """How each asset's action is credited (ours, issue 19). ``shared``: every asset learns from the
     shared reward (eq. 3.11), as in the thesis. ``difference``: asset ``i`` learns from its difference
     reward, the shared reward minus what it would have been had ``i`` been up and not visited
     (``envs.maintenance.core.MaintenanceCore.difference_rewards``), against a value of its own: the
     convMAAC critic reads out one value per node (its GCN embedding beside the network's mean), IAC
     its local one. At N = 1,000 a shared reward gives each asset's gradient the noise of the other 999.
+    ``crew_difference``: the same, and a served request is also charged for the crew it took from the
+    waiting ones when requests exceed the crews (``difference_rewards(crews=True)``).
     Trains on ``training.sampler: vector`` with per-agent semantics; ``maac`` is refused."""
     gcn_impl: Literal["sparse", "pyg"] = "sparse"
     """How the convMAAC critic runs its GCNConv layers: ``sparse`` propagates a whole batch

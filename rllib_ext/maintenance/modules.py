@@ -231,8 +231,8 @@ class MaintenanceActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
         model = self.settings = settings.model
         self.critic_type = model.critic
         self.actor_type = model.actor
-        # model.credit: difference with the GCN critic: one value per node (JointMaintenanceActorCritic)
-        self.node_values = model.credit == "difference" and model.critic == "convmaac"
+        # model.credit difference / crew_difference with the GCN critic: one value per node (JointMaintenanceActorCritic)
+        self.node_values = model.credit != "shared" and model.critic == "convmaac"
         obs_dim = settings.obs_dim
         n = self.num_assets = settings.num_assets
         actor_hidden = list(model.actor_hidden)
@@ -353,7 +353,7 @@ class MaintenanceActorCritic(TorchRLModule, ValueFunctionAPI, InferenceOnlyAPI):
         obs = batch[Columns.OBS]
         if self.node_values:
             raise ValueError(
-                "model.credit: 'difference' gives one value per node of a joint sample; the per-agent view's "
+                "model.credit: 'difference' / 'crew_difference' gives one value per node of a joint sample; the per-agent view's "
                 "rows have none (train with training.sampler: vector)"
             )
         if self.critic_type == "iac":

@@ -11,7 +11,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from envs.maintenance.core import MaintenanceConfig, MaintenanceCore, build_graphs, difference_blame, sole_cause
+from envs.maintenance.core import (
+    ACTION_NAMES,
+    MaintenanceConfig,
+    MaintenanceCore,
+    build_graphs,
+    difference_blame,
+    sole_cause,
+)
 from envs.maintenance.vector import MaintenanceVectorEnv
 from envs.maintenance.views import MaintenanceJointView
 
@@ -96,3 +103,57 @@ def test_the_joint_and_vector_views_hand_out_the_scaled_difference_rewards():
     assert MaintenanceVectorEnv(config, 2).agent_rewards is None
     with pytest.raises(ValueError, match="credit: 'own'"):
         MaintenanceJointView(config, credit="own")
+
+
+def _covers(action: int) -> np.ndarray:
+    """The components an action maintains, read off its Table 3.4 name."""
+    name = ACTION_NAMES[action]
+    return np.array(["c1" in name, "c2" in name])
+
+
+@pytest.mark.parametrize("charge_unserved", [True, False])
+def test_crew_difference_charges_a_served_request_for_the_waiting_one_its_crew_would_have_fixed(charge_unserved):
+    config = MaintenanceConfig(
+        topology="tree", num_assets=30, branching=3, crew_limit=4, alpha=0.7, beta=1.3, charge_unserved=charge_unserved
+    )
+    core = MaintenanceCore(config)
+    core.reset(12)
+    rng = np.random.default_rng(2)
+    levels = build_graphs(config).levels
+    costs = np.asarray(config.action_costs)
+    charged = 0
+    for _ in range(config.episode_length):
+        actions = rng.integers(1, 7, size=30) * (rng.random(30) < rng.uniform(0.05, 0.5))
+        core.step(actions)
+        got = core.difference_rewards(crews=True) - core.difference_rewards()
+        waiting = np.flatnonzero((actions != 0) & ~core.served)
+        gains = []
+        for j in waiting:  # serve j instead: it comes up when its operation covers every failed component
+            up = core.up.copy()
+            up[j] |= not (core.failed[j] & ~_covers(actions[j])).any()
+            gain = config.beta * (_usable(up, levels) - _usable(core.up, levels))
+            gains.append(gain - (0.0 if charge_unserved else config.alpha * costs[actions[j]]))
+        want = np.where(core.served, np.mean(gains) if gains else 0.0, 0.0)
+        np.testing.assert_allclose(-got, want, atol=1e-12)
+        if np.count_nonzero(actions) <= config.crew_limit:
+            assert not got.any()  # no crew was taken from anyone
+        charged += bool((got < 0).any())
+    assert charged  # some served request was charged
+
+
+def test_the_views_hand_out_the_crew_aware_rewards():
+    config = MaintenanceConfig(topology="tree", num_assets=13, branching=3, crew_limit=2)
+    view = MaintenanceJointView(config, reward_scale=0.5, credit="crew_difference")
+    vec = MaintenanceVectorEnv(config, 2, reward_scale=0.5, credit="crew_difference")
+    view.reset(seed=3)
+    vec.reset([3, 4])
+    rng = np.random.default_rng(1)
+    differs = False
+    for _ in range(30):
+        actions = rng.integers(0, 7, size=(2, 13))
+        view.step(actions[0])
+        vec.step(actions)
+        np.testing.assert_allclose(view.agent_rewards, view.core.difference_rewards(crews=True) * 0.5 * 13)
+        np.testing.assert_allclose(vec.agent_rewards[0], view.agent_rewards, rtol=1e-6)
+        differs |= not np.allclose(view.agent_rewards, view.core.difference_rewards() * 0.5 * 13)
+    assert differs

@@ -54,12 +54,14 @@ def test_per_agent_rewards_give_each_agent_rllibs_gae_of_its_own_column():
         np.testing.assert_allclose(got[:, i], want, rtol=1e-5, atol=1e-5)
 
 
-def test_the_learner_batch_uses_each_assets_difference_reward_and_node_value():
-    experiment = load_experiment(QUICKSTART, TREE)
+@pytest.mark.parametrize("credit", ["difference", "crew_difference"])
+def test_the_learner_batch_uses_each_assets_difference_reward_and_node_value(credit):
+    experiment = load_experiment(QUICKSTART, [*TREE, f"model.credit={credit}"])
     algo = tr.build_algorithm_config(experiment).build_algo()
     try:
         assert algo.config.learner_config_dict["per_agent_values"] is True
         runner = algo.env_runner_group.local_env_runner
+        assert {view.credit for view in runner.venv.views} == {credit}  # the setting reaches every copy
         episodes = runner.sample(num_timesteps=60, explore=True, force_reset=True)
         for episode in episodes:
             agent_rewards = np.asarray(episode.get_extra_model_outputs(AGENT_REWARDS))
