@@ -616,7 +616,8 @@ class MaintenanceCore:
         self.usable = np.ones(n, dtype=bool)
         self.requested = np.zeros(n, dtype=bool)
         self.served = np.zeros(n, dtype=bool)
-        self.last_actions = np.zeros(n, dtype=np.int64)
+        # the actions of the last step's requests left without a crew (0 elsewhere); None when all were served
+        self.waiting_actions: np.ndarray | None = None
         self.t = 0
         self._started = True
         self.last_cost = 0.0
@@ -661,6 +662,7 @@ class MaintenanceCore:
         rng = self.rng
 
         # Workforce: a uniformly random subset of at most crew_limit requests is served.
+        waiting_actions: np.ndarray | None
         requested = a != 0
         n_requested = np.count_nonzero(requested)
         if n_requested > c.crew_limit:
@@ -673,9 +675,11 @@ class MaintenanceCore:
             served = np.zeros(self.num_assets, dtype=bool)
             served[chosen] = True
             served_actions = a * served
+            waiting_actions = a - served_actions  # the requests left without a crew
         else:
             served = requested
             served_actions = a
+            waiting_actions = None
 
         # Maintenance, completed within the step (before this step's wear).
         if n_requested and c.crew_limit:
@@ -715,7 +719,7 @@ class MaintenanceCore:
                 if blocked.size:
                     usable[blocked] = False
         self.up, self.usable = up, usable
-        self.requested, self.served, self.last_actions = requested, served, a.copy()
+        self.requested, self.served, self.waiting_actions = requested, served, waiting_actions
 
         self.last_costs = self._costs[a if c.charge_unserved else served_actions]
         cost = float(self.last_costs.sum())
@@ -761,16 +765,17 @@ class MaintenanceCore:
 
     def crew_charge(self, blame: np.ndarray) -> np.ndarray:
         """``[N]``: what each served request cost the waiting ones, given this step's :func:`difference_blame`."""
-        waiting = np.flatnonzero(self.requested & ~self.served)
         charge = np.zeros(self.num_assets)
-        if waiting.size == 0:
+        if self.waiting_actions is None:  # every request was served
             return charge
+        waiting = np.flatnonzero(self.waiting_actions)
+        ops = self.waiting_actions[waiting]
         c = self.config
-        covered = _MAINTAINED_MASK[self.last_actions[waiting]]  # [W, 2] components the waiting request would maintain
+        covered = _MAINTAINED_MASK[ops]  # [W, 2] components the waiting request would maintain
         fixable = ~self.up[waiting] & ~(self.failed[waiting] & ~covered).any(axis=1)
         gain = c.beta * blame[waiting] * fixable
         if not c.charge_unserved:
-            gain = gain - c.alpha * self._costs[self.last_actions[waiting]]
+            gain = gain - c.alpha * self._costs[ops]
         charge[self.served] = gain.mean()
         return charge
 

@@ -86,20 +86,25 @@ def test_difference_rewards_are_the_shared_reward_minus_its_counterfactual():
     assert seen_blame  # some asset was charged for others it held down
 
 
-def test_the_joint_and_vector_views_hand_out_the_scaled_difference_rewards():
-    config = MaintenanceConfig(topology="tree", num_assets=13, branching=3, crew_limit=3)
-    view = MaintenanceJointView(config, reward_scale=0.5, credit="difference")
-    vec = MaintenanceVectorEnv(config, 2, reward_scale=0.5, credit="difference")
+@pytest.mark.parametrize("credit", ["difference", "crew_difference"])
+def test_the_joint_and_vector_views_hand_out_the_scaled_difference_rewards(credit):
+    config = MaintenanceConfig(topology="tree", num_assets=13, branching=3, crew_limit=2)
+    crews = credit == "crew_difference"
+    view = MaintenanceJointView(config, reward_scale=0.5, credit=credit)
+    vec = MaintenanceVectorEnv(config, 2, reward_scale=0.5, credit=credit)
     view.reset(seed=3)
     vec.reset([3, 4])
     rng = np.random.default_rng(1)
-    for _ in range(20):
+    crew_charged = False
+    for _ in range(30):
         actions = rng.integers(0, 7, size=(2, 13))
         _, shared, *_ = view.step(actions[0])
         _, vec_shared, *_ = vec.step(actions)
-        np.testing.assert_allclose(view.agent_rewards, view.core.difference_rewards() * 0.5 * 13)
+        np.testing.assert_allclose(view.agent_rewards, view.core.difference_rewards(crews=crews) * 0.5 * 13)
         np.testing.assert_allclose(vec.agent_rewards[0], view.agent_rewards, rtol=1e-6)
         assert vec_shared[0] == pytest.approx(shared)  # the shared reward is unchanged
+        crew_charged |= not np.allclose(view.agent_rewards, view.core.difference_rewards() * 0.5 * 13)
+    assert crew_charged == crews  # only the crew-aware credit charges for crews
     assert MaintenanceVectorEnv(config, 2).agent_rewards is None
     with pytest.raises(ValueError, match="credit: 'own'"):
         MaintenanceJointView(config, credit="own")
@@ -139,21 +144,3 @@ def test_crew_difference_charges_a_served_request_for_the_waiting_one_its_crew_w
             assert not got.any()  # no crew was taken from anyone
         charged += bool((got < 0).any())
     assert charged  # some served request was charged
-
-
-def test_the_views_hand_out_the_crew_aware_rewards():
-    config = MaintenanceConfig(topology="tree", num_assets=13, branching=3, crew_limit=2)
-    view = MaintenanceJointView(config, reward_scale=0.5, credit="crew_difference")
-    vec = MaintenanceVectorEnv(config, 2, reward_scale=0.5, credit="crew_difference")
-    view.reset(seed=3)
-    vec.reset([3, 4])
-    rng = np.random.default_rng(1)
-    differs = False
-    for _ in range(30):
-        actions = rng.integers(0, 7, size=(2, 13))
-        view.step(actions[0])
-        vec.step(actions)
-        np.testing.assert_allclose(view.agent_rewards, view.core.difference_rewards(crews=True) * 0.5 * 13)
-        np.testing.assert_allclose(vec.agent_rewards[0], view.agent_rewards, rtol=1e-6)
-        differs |= not np.allclose(view.agent_rewards, view.core.difference_rewards() * 0.5 * 13)
-    assert differs
