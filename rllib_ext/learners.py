@@ -99,27 +99,85 @@ class SeparateLRMixin(ConfiguredLRMixin):
             )
 
 
+ENTROPY_FLOOR_KEY = "entropy_floor_penalty"
+"""Learner metric: the mean over the batch of ``max(0, floor - H)`` (``algorithm.entropy_floor``)."""
+
+
+def entropy_floor_penalty(entropy: torch.Tensor, mean, config) -> torch.Tensor | None:
+    """``mean(max(0, floor - H_i))`` over the batch's decisions, or None without ``algorithm.entropy_floor``.
+
+    ``entropy`` holds each sample's policy entropy as the loss sees it. On joint samples with
+    per-agent semantics (``per_agent_mean`` = N) that is a sum over N agents, so it is divided by N
+    first: the floor is per agent's decision in every view. Every decision below the floor is pushed
+    up with weight ``entropy_floor_coeff`` (on top of ``entropy_coeff``); those above it are left
+    alone. A decision with one legal action has entropy 0 and no gradient, so it pays a constant.
+    """
+    extra = config.learner_config_dict
+    floor = extra.get("entropy_floor")
+    if floor is None:
+        return None
+    per_agent = extra.get("per_agent_mean") or 1
+    return mean(torch.relu(floor - entropy / per_agent))
+
+
+class EntropyFloorMixin:
+    """Adds ``entropy_floor_coeff * entropy_floor_penalty`` to the loss of every module."""
+
+    def _add_entropy_floor(self, total, *, module_id, config, entropy, mean):
+        penalty = entropy_floor_penalty(entropy, mean, config)
+        if penalty is None:
+            return total
+        self.metrics.log_value((module_id, ENTROPY_FLOOR_KEY), penalty.detach(), window=1)  # type: ignore[attr-defined]
+        return total + config.learner_config_dict["entropy_floor_coeff"] * penalty
+
+
 class CoopPPOTorchLearner(
-    FusedFiniteCheckMixin, IndexedMinibatchesMixin, SMDPLearnerMixin, SeparateLRMixin, PPOTorchLearner
+    EntropyFloorMixin,
+    FusedFiniteCheckMixin,
+    IndexedMinibatchesMixin,
+    SMDPLearnerMixin,
+    SeparateLRMixin,
+    PPOTorchLearner,
 ):
-    """RLlib's PPO loss with separate actor / critic learning rates."""
+    """RLlib's PPO loss with separate actor / critic learning rates (and the optional entropy floor)."""
+
+    def compute_loss_for_module(self, *, module_id, config, batch, fwd_out):
+        total = super().compute_loss_for_module(module_id=module_id, config=config, batch=batch, fwd_out=fwd_out)
+        if config.learner_config_dict.get("entropy_floor") is None:
+            return total
+        module = self.module[module_id].unwrapped()
+        dist = module.get_train_action_dist_cls().from_logits(fwd_out[Columns.ACTION_DIST_INPUTS])
+        return self._add_entropy_floor(
+            total, module_id=module_id, config=config, entropy=dist.entropy(), mean=masked_mean(batch)
+        )
+
+
+def masked_mean(batch):
+    """The batch mean over the samples that count (RLlib's ``LOSS_MASK``, when the batch has one)."""
+    if Columns.LOSS_MASK not in batch:
+        return torch.mean
+    mask = batch[Columns.LOSS_MASK]
+    num_valid = torch.sum(mask)
+
+    def mean(x):
+        return torch.sum(x[mask]) / num_valid
+
+    return mean
 
 
 class A2CTorchLearner(
-    FusedFiniteCheckMixin, IndexedMinibatchesMixin, SMDPLearnerMixin, SeparateLRMixin, PPOTorchLearner
+    EntropyFloorMixin,
+    FusedFiniteCheckMixin,
+    IndexedMinibatchesMixin,
+    SMDPLearnerMixin,
+    SeparateLRMixin,
+    PPOTorchLearner,
 ):
     """Advantage actor-critic loss (thesis Algorithm 3) on the PPO pipeline."""
 
     def compute_loss_for_module(self, *, module_id, config, batch, fwd_out):
         module = self.module[module_id].unwrapped()
-        if Columns.LOSS_MASK in batch:
-            mask = batch[Columns.LOSS_MASK]
-            num_valid = torch.sum(mask)
-
-            def mean(x):
-                return torch.sum(x[mask]) / num_valid
-        else:
-            mean = torch.mean
+        mean = masked_mean(batch)
         dist = module.get_train_action_dist_cls().from_logits(fwd_out[Columns.ACTION_DIST_INPUTS])
         advantages = batch[Postprocessing.ADVANTAGES]
         entropy = dist.entropy()
@@ -147,7 +205,7 @@ class A2CTorchLearner(
             key=module_id,
             window=1,
         )
-        return total
+        return self._add_entropy_floor(total, module_id=module_id, config=config, entropy=entropy, mean=mean)
 
 
 class CoopPPOConfig(PPOConfig):

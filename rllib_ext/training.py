@@ -56,6 +56,14 @@ class AlgorithmSection:
     """Global-norm gradient clip per optimizer (Table 3.5: 1.0; IAC 0.5)."""
     entropy_coeff: float = 0.01
     """Weight of the policy-entropy bonus."""
+    entropy_floor: Optional[float] = None
+    """Entropy floor in nats per decision (default: none). The loss adds
+    ``entropy_floor_coeff * mean_i max(0, entropy_floor - H_i)`` over the batch's decisions, so
+    only decisions whose policy entropy fell below the floor are pushed back up. On joint samples
+    with per-agent semantics ``H_i`` is the mean over the agents. Against policies that turn
+    deterministic and deadlock late in training (the warehouse's HSNAC at the thesis preset)."""
+    entropy_floor_coeff: Optional[float] = None
+    """Weight of the entropy-floor penalty (default 1.0; only with ``entropy_floor``)."""
     vf_loss_coeff: float = 1.0
     """Weight of the value loss (the critic has its own optimizer, so 1.0 is neutral)."""
     train_batch_size: int = 2000
@@ -86,6 +94,16 @@ class AlgorithmSection:
         for name in ("actor_lr", "critic_lr", "grad_clip", "clip_param", "vf_clip_param"):
             require(getattr(self, name) > 0, name, getattr(self, name), "must be > 0")
         require(self.entropy_coeff >= 0, "entropy_coeff", self.entropy_coeff, "must be >= 0")
+        if self.entropy_floor is not None:
+            require(self.entropy_floor > 0, "entropy_floor", self.entropy_floor, "must be > 0 nats")
+        if self.entropy_floor_coeff is not None:
+            require(
+                self.entropy_floor is not None,
+                "entropy_floor_coeff",
+                self.entropy_floor_coeff,
+                "does nothing without algorithm.entropy_floor",
+            )
+            require(self.entropy_floor_coeff > 0, "entropy_floor_coeff", self.entropy_floor_coeff, "must be > 0")
         if self.reward_scale is not None:
             require(self.reward_scale > 0, "reward_scale", self.reward_scale, "must be > 0")
         require(
@@ -949,7 +967,11 @@ def add_checkpoint_score(*, result: dict[str, Any], metric: str, **_: Any) -> No
 
 def apply_algorithm_section(config, algo: AlgorithmSection, *, minibatch_size):
     """The local learner with its two learning rates, and the A2C/PPO hyperparameters."""
-    config.learners(learner_config_dict={"actor_lr": algo.actor_lr, "critic_lr": algo.critic_lr})
+    extra: dict[str, Any] = {"actor_lr": algo.actor_lr, "critic_lr": algo.critic_lr}
+    if algo.entropy_floor is not None:
+        coeff = 1.0 if algo.entropy_floor_coeff is None else algo.entropy_floor_coeff
+        extra |= {"entropy_floor": algo.entropy_floor, "entropy_floor_coeff": coeff}
+    config.learners(learner_config_dict=extra)
     config.training(
         gamma=algo.gamma,
         lambda_=algo.lambda_,
