@@ -61,7 +61,16 @@ def _curve(trial: Path) -> dict[str, list]:
     by_iteration = iteration_rows(trial)
     rows = [by_iteration[i] for i in sorted(by_iteration)]
     runners = [r.get("env_runners", {}) for r in rows]
-    return {
+    learners = [r.get("learners", {}) for r in rows]
+    modules = sorted({m for row in learners for m in row if m != "__all_modules__"})
+    # each module's mean policy entropy per decision (nats) and, with algorithm.entropy_floor, its penalty
+    per_module = {
+        f"{key}/{m}": [row.get(m, {}).get(key) for row in learners]
+        for key in ("entropy", "entropy_floor_penalty")
+        for m in modules
+        if any(key in row.get(m, {}) for row in learners)
+    }
+    return per_module | {
         "iteration": [r["training_iteration"] for r in rows],
         "time_s": [r["time_total_s"] for r in rows],
         # the metric is a sum over the episodes that ended in the iteration (missing or nan where none did)
@@ -145,10 +154,11 @@ def cmd_collect(args) -> None:
         # the training curve up to the evaluated checkpoint (a run trained on past it keeps its later rows)
         keep = sum(i <= saved_at for i in full["iteration"])
         curve = {k: v[:keep] for k, v in full.items()}
+        floor = experiment.sections["algorithm"].entropy_floor
         record = {
             # one file per run and evaluated iteration: a run trained on in parts is evaluated at each
             "run": f"{run.name}_it{saved_at}",
-            "method": model.hierarchy.upper(),
+            "method": model.hierarchy.upper() + ("" if floor is None else f" + entropy floor {floor:g}"),
             "training_seed": experiment.sections["training"].seed,
             "target_layout": model.target_layout,
             "checkpoint": checkpoint.name,
@@ -188,7 +198,7 @@ def cmd_validate(args) -> None:
     Written after each checkpoint, so an interrupted run keeps what is done; checkpoints already in
     the file are skipped. The report chooses each run's checkpoint by its validation picker pick rate.
     """
-    validate_checkpoints(args.runs, Path(args.out) / VALIDATION_FILE, args.seed, args.episodes)
+    validate_checkpoints(args.runs, Path(args.out) / VALIDATION_FILE, args.seed, args.episodes, every=args.every)
 
 
 def validate_checkpoints(runs, path: Path, seed: int, episodes: int, env_config=None, every: int = 1, tag=None):
@@ -367,7 +377,11 @@ def save_curves(raw: Path, base: dict, runs: list[dict], window: int = 5) -> Pat
         label = f"{r['method']} seed {r['training_seed']}"
         for ax, x in zip(axes, (x_steps, x_time)):
             ax.plot(
-                x, smooth, color=colours.get(r["method"], "grey"), alpha=0.55 + 0.15 * r["training_seed"], label=label
+                x,
+                smooth,
+                color=colours.get(r["method"], "tab:purple"),
+                alpha=0.55 + 0.15 * r["training_seed"],
+                label=label,
             )
     for name, colour in (("pdm", "tab:green"), ("fm", "tab:red")):
         level = float(np.mean([m["picker_pick_rate"] for m in base[name]]))
@@ -380,6 +394,38 @@ def save_curves(raw: Path, base: dict, runs: list[dict], window: int = 5) -> Pat
     fig.suptitle("Thesis preset: training curves of the fast-path runs (thesis Fig. 4.6)")
     fig.tight_layout()
     path = raw / "curves.png"
+    fig.savefig(path)
+    return path
+
+
+def save_entropy(raw: Path, runs: list[dict]) -> Path | None:
+    """``raw/entropy.png``: each module's mean policy entropy per decision over training, for every run whose
+    curve recorded it (the runs collected before the curves kept it did not); None when none did."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    longest = {(r["method"], r["training_seed"]): r for r in runs if any(k.startswith("entropy/") for k in r["curve"])}
+    if not longest:
+        return None
+    modules = sorted({k.split("/", 1)[1] for r in longest.values() for k in r["curve"] if k.startswith("entropy/")})
+    fig = Figure(figsize=(4.2 * len(modules), 4), dpi=110)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, len(modules), squeeze=False)[0]
+    for ax, m in zip(axes, modules):
+        for r in longest.values():
+            values = r["curve"].get(f"entropy/{m}")
+            if values is None:
+                continue
+            y = np.array([np.nan if v is None else v for v in values], dtype=float)
+            ax.plot(r["curve"]["iteration"], y, label=f"{r['method']} seed {r['training_seed']}", linewidth=1)
+        ax.set_yscale("log")
+        ax.set_title(m)
+        ax.set_xlabel("training iteration")
+    axes[0].set_ylabel("mean policy entropy per decision (nats, last minibatch)")
+    axes[-1].legend(fontsize=7)
+    fig.suptitle("Thesis preset: the learners' policy entropy over training")
+    fig.tight_layout()
+    path = raw / "entropy.png"
     fig.savefig(path)
     return path
 
@@ -516,7 +562,7 @@ def cmd_report(args) -> int:
         return 0
     PAGE.write_text(new)
     print(f"wrote {PAGE}")
-    for figure in (save_figure(raw, base, runs), save_curves(raw, base, runs)):
+    for figure in (save_figure(raw, base, runs), save_curves(raw, base, runs), save_entropy(raw, runs)):
         if figure is not None:
             print(f"wrote {figure}")
     return 0
@@ -535,6 +581,7 @@ def main() -> int:
     v.add_argument("runs", nargs="+")
     v.add_argument("--episodes", type=int, default=20)
     v.add_argument("--seed", type=int, default=VALIDATION_SEED)
+    v.add_argument("--every", type=int, default=1, help="only the kept checkpoints of iterations divisible by this")
     v.add_argument("--out", required=True)
     b = sub.add_parser("baselines")
     b.add_argument("config")
