@@ -103,14 +103,16 @@ def test_training_pays_the_floors_shortfall_and_keeps_a_higher_entropy(case):
     path, overrides, modules = CASES[case]
     common = [*overrides, "algorithm.entropy_coeff=0.0", "algorithm.actor_lr=0.01", "training.seed=3"]
     floor = 5.0  # above every decision's entropy (at most ln 7 = 1.95 for an asset): the penalty is 5 - H
-    plain = _train(path, common, iterations=3)
-    floored = _train(path, [*common, f"algorithm.entropy_floor={floor}", "algorithm.entropy_floor_coeff=1.0"], 3)
+    (plain,) = _train(path, common, iterations=1)
+    (floored,) = _train(path, [*common, f"algorithm.entropy_floor={floor}", "algorithm.entropy_floor_coeff=1.0"], 1)
     for mid in modules:
-        first = floored[0]["learners"][mid]
+        row = floored["learners"][mid]
         # the penalty is logged next to the learner's entropy of the same (last) minibatch
-        assert first[ENTROPY_FLOOR_KEY] == pytest.approx(floor - first["entropy"], abs=1e-4)
-        assert ENTROPY_FLOOR_KEY not in plain[0]["learners"][mid]
-    # the same seed samples the same first batch; after two updates the floored policy is the more random
-    last_plain = sum(plain[-1]["learners"][mid]["entropy"] for mid in modules)
-    last_floored = sum(floored[-1]["learners"][mid]["entropy"] for mid in modules)
+        assert row[ENTROPY_FLOOR_KEY] == pytest.approx(floor - row["entropy"], abs=1e-4)
+        assert ENTROPY_FLOOR_KEY not in plain["learners"][mid]
+    # One iteration: the same seed samples the same batch and cuts it into the same minibatches, so the
+    # last minibatch's entropy is measured on the same decisions after the earlier gradient steps of the
+    # iteration (several minibatches in every case). With the floor those steps made the policy more random.
+    last_plain = sum(plain["learners"][mid]["entropy"] for mid in modules)
+    last_floored = sum(floored["learners"][mid]["entropy"] for mid in modules)
     assert math.isfinite(last_plain) and last_floored > last_plain + 1e-3, (last_plain, last_floored)
