@@ -131,27 +131,6 @@ class EntropyFloorMixin:
         return total + config.learner_config_dict["entropy_floor_coeff"] * penalty
 
 
-class CoopPPOTorchLearner(
-    EntropyFloorMixin,
-    FusedFiniteCheckMixin,
-    IndexedMinibatchesMixin,
-    SMDPLearnerMixin,
-    SeparateLRMixin,
-    PPOTorchLearner,
-):
-    """RLlib's PPO loss with separate actor / critic learning rates (and the optional entropy floor)."""
-
-    def compute_loss_for_module(self, *, module_id, config, batch, fwd_out):
-        total = super().compute_loss_for_module(module_id=module_id, config=config, batch=batch, fwd_out=fwd_out)
-        if config.learner_config_dict.get("entropy_floor") is None:
-            return total
-        module = self.module[module_id].unwrapped()
-        dist = module.get_train_action_dist_cls().from_logits(fwd_out[Columns.ACTION_DIST_INPUTS])
-        return self._add_entropy_floor(
-            total, module_id=module_id, config=config, entropy=dist.entropy(), mean=masked_mean(batch)
-        )
-
-
 def masked_mean(batch):
     """The batch mean over the samples that count (RLlib's ``LOSS_MASK``, when the batch has one)."""
     if Columns.LOSS_MASK not in batch:
@@ -165,7 +144,7 @@ def masked_mean(batch):
     return mean
 
 
-class A2CTorchLearner(
+class CoopTorchLearner(
     EntropyFloorMixin,
     FusedFiniteCheckMixin,
     IndexedMinibatchesMixin,
@@ -173,6 +152,24 @@ class A2CTorchLearner(
     SeparateLRMixin,
     PPOTorchLearner,
 ):
+    """What both of our learners add to RLlib's PPO learner pipeline; each defines its own loss."""
+
+
+class CoopPPOTorchLearner(CoopTorchLearner):
+    """RLlib's PPO loss with separate actor / critic learning rates (and the optional entropy floor)."""
+
+    def compute_loss_for_module(self, *, module_id, config, batch, fwd_out):
+        total = super().compute_loss_for_module(module_id=module_id, config=config, batch=batch, fwd_out=fwd_out)
+        if config.learner_config_dict.get("entropy_floor") is None:
+            return total
+        module = self.module[module_id].unwrapped()
+        dist = module.get_train_action_dist_cls().from_logits(fwd_out[Columns.ACTION_DIST_INPUTS])
+        return self._add_entropy_floor(
+            total, module_id=module_id, config=config, entropy=dist.entropy(), mean=masked_mean(batch)
+        )
+
+
+class A2CTorchLearner(CoopTorchLearner):
     """Advantage actor-critic loss (thesis Algorithm 3) on the PPO pipeline."""
 
     def compute_loss_for_module(self, *, module_id, config, batch, fwd_out):

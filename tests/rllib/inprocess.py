@@ -5,15 +5,16 @@ from __future__ import annotations
 from pathlib import Path
 
 
-def train_in_process(path: str | Path, iterations: int) -> list[dict]:
-    """``iterations`` results of the experiment at ``path``; a local Ray this call started is shut down."""
+def train_in_process(path: str | Path, iterations: int, overrides: list[str] | None = None) -> list[dict]:
+    """``iterations`` results of the experiment at ``path`` with ``overrides`` (``key=value``); a local Ray
+    this call started is shut down."""
     import ray
 
     from rllib_ext.experiment import load_experiment
     from rllib_ext.training import build_algorithm_config
 
     ours = not ray.is_initialized()  # build_algo starts a local Ray in this process if none runs
-    algo = build_algorithm_config(load_experiment(path)).build_algo()
+    algo = build_algorithm_config(load_experiment(path, overrides or ())).build_algo()
     try:
         return [algo.train() for _ in range(iterations)]
     finally:

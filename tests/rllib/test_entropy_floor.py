@@ -14,14 +14,13 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
-import ray
 import torch
 from ray.rllib.core.columns import Columns
 
 from envs.common.config import ConfigError
 from rllib_ext.experiment import load_experiment
 from rllib_ext.learners import ENTROPY_FLOOR_KEY, entropy_floor_penalty, masked_mean
-from rllib_ext.training import build_algorithm_config
+from tests.rllib.inprocess import train_in_process
 
 REPO = Path(__file__).resolve().parents[2]
 MAINTENANCE = REPO / "tune_configs/maintenance/quickstart.yaml"
@@ -87,24 +86,15 @@ def test_domains_with_their_own_update_rule_reject_the_floor(config):
         load_experiment(REPO / config, ["algorithm.entropy_floor=0.1"])
 
 
-def _train(path: Path, overrides: list[str], iterations: int) -> list[dict]:
-    ours = not ray.is_initialized()
-    algo = build_algorithm_config(load_experiment(path, overrides)).build_algo()
-    try:
-        return [algo.train() for _ in range(iterations)]
-    finally:
-        algo.stop()
-        if ours:
-            ray.shutdown()
-
-
 @pytest.mark.parametrize("case", list(CASES))
 def test_training_pays_the_floors_shortfall_and_keeps_a_higher_entropy(case):
     path, overrides, modules = CASES[case]
     common = [*overrides, "algorithm.entropy_coeff=0.0", "algorithm.actor_lr=0.01", "training.seed=3"]
     floor = 5.0  # above every decision's entropy (at most ln 7 = 1.95 for an asset): the penalty is 5 - H
-    (plain,) = _train(path, common, iterations=1)
-    (floored,) = _train(path, [*common, f"algorithm.entropy_floor={floor}", "algorithm.entropy_floor_coeff=1.0"], 1)
+    (plain,) = train_in_process(path, 1, common)
+    (floored,) = train_in_process(
+        path, 1, [*common, f"algorithm.entropy_floor={floor}", "algorithm.entropy_floor_coeff=1.0"]
+    )
     for mid in modules:
         row = floored["learners"][mid]
         # the penalty is logged next to the learner's entropy of the same (last) minibatch
