@@ -83,8 +83,55 @@ def _curve(trial: Path) -> dict[str, list]:
     }
 
 
+def _first_stage(experiment) -> tuple[Path, int] | None:
+    """(the trial, the iteration) of the checkpoint a run started from (``training.init_from``), or None.
+
+    A run continued that way (say, with a setting switched on late) is the second stage of one training:
+    its curve and iterations count on from that checkpoint's (:func:`_stitched_curve`)."""
+    from rllib_ext.checkpoints import saved_iteration
+
+    init = experiment.sections["training"].init_from
+    if init is None:
+        return None
+    checkpoint = Path(init)
+    if not (checkpoint.parent / "result.json").is_file():
+        raise SystemExit(f"{checkpoint}: this run's training.init_from, not in a trial directory with result.json")
+    return checkpoint.parent, saved_iteration(checkpoint)
+
+
+#: Curve entries that count from a run's start: a second stage adds the first stage's last value.
+_CUMULATIVE = ("time_s", "warehouse_steps_of_finished_episodes", "env_steps", "episodes")
+
+
+def _stitched_curve(trial: Path) -> tuple[dict[str, list], int]:
+    """The run's curve with its first stage's (up to the checkpoint it started from) in front, and the
+    iteration offset of its own rows (0 for a run from scratch)."""
+    from rllib_ext.checkpoints import load_experiment
+
+    curve = _curve(trial)
+    stage = _first_stage(load_experiment(_checkpoint(trial, None)[0]))
+    if stage is None:
+        return curve, 0
+    parent, start = stage
+    first = _curve(parent)
+    keep = sum(i <= start for i in first["iteration"])
+    if not keep or first["iteration"][keep - 1] != start:
+        raise SystemExit(f"{parent}: result.json has no row of iteration {start}, the checkpoint this run started from")
+    first = {k: v[:keep] for k, v in first.items()}
+    shift = {k: first[k][-1] for k in _CUMULATIVE} | {"iteration": start}
+    stitched = {}
+    for key in dict.fromkeys([*first, *curve]):
+        own = curve.get(key, [None] * len(curve["iteration"]))
+        if key in shift:
+            own = [v + shift[key] for v in own]
+        stitched[key] = first.get(key, [None] * keep) + own
+    return stitched, start
+
+
 def _run_spec(run: str) -> tuple[Path, int | None]:
-    """``RUN_DIR`` or ``RUN_DIR@ITERATION`` -> (the run directory, the checkpoint's iteration or None: the latest)."""
+    """``RUN_DIR`` or ``RUN_DIR@ITERATION`` -> (the run directory, the checkpoint's iteration or None: the latest).
+
+    The iteration of a second stage (a run started with ``training.init_from``) counts from the first stage's start."""
     head, at, iteration = run.rpartition("@")
     if not at:
         return Path(run), None
@@ -148,17 +195,19 @@ def cmd_collect(args) -> None:
     for spec in args.runs:
         run, at = _run_spec(spec)
         trial = trial_dir(run)
-        checkpoint, saved_at = _checkpoint(trial, at)
+        full, offset = _stitched_curve(trial)  # iterations count from the first stage's start
+        checkpoint, saved_at = _checkpoint(trial, None if at is None else at - offset)
+        saved_at += offset
         experiment, model, env, modules = _policy_of(checkpoint)
-        full = _curve(trial)
         # the training curve up to the evaluated checkpoint (a run trained on past it keeps its later rows)
         keep = sum(i <= saved_at for i in full["iteration"])
         curve = {k: v[:keep] for k, v in full.items()}
         floor = experiment.sections["algorithm"].entropy_floor
+        method = model.hierarchy.upper() + ("" if floor is None else f" + entropy floor {floor:g}")
         record = {
             # one file per run and evaluated iteration: a run trained on in parts is evaluated at each
             "run": f"{run.name}_it{saved_at}",
-            "method": model.hierarchy.upper() + ("" if floor is None else f" + entropy floor {floor:g}"),
+            "method": method + (f" from it. {offset}" if offset else ""),
             "training_seed": experiment.sections["training"].seed,
             "target_layout": model.target_layout,
             "checkpoint": checkpoint.name,
@@ -171,6 +220,9 @@ def cmd_collect(args) -> None:
             "evaluation_seed": args.seed,
             "curve": curve,
         }
+        if offset:
+            first, _ = _first_stage(experiment)
+            record["first_stage"] = {"run": first.parent.name, "until_iteration": offset}  # the experiment dir
         for mode in args.modes:
             per_episode, counts, wall = _play(env, modules, seeds, mode, args.seed, record["run"])
             record[mode] = per_episode
@@ -225,7 +277,9 @@ def validate_checkpoints(runs, path: Path, seed: int, episodes: int, env_config=
     for run in map(Path, runs):
         trial = trial_dir(run)
         entry = records.setdefault(run.name, {"checkpoints": {}})
-        for iteration, checkpoint in checkpoints_by_iteration(trial).items():
+        offset = _stitched_curve(trial)[1]  # a second stage counts its iterations on from the first stage's
+        for own, checkpoint in checkpoints_by_iteration(trial).items():
+            iteration = own + offset
             if str(iteration) in entry["checkpoints"] or iteration % every:
                 continue
             _, model, env, modules = _policy_of(checkpoint)
@@ -365,7 +419,8 @@ def save_curves(raw: Path, base: dict, runs: list[dict], window: int = 5) -> Pat
     fig = Figure(figsize=(12, 4.5), dpi=110)
     FigureCanvasAgg(fig)
     axes = fig.subplots(1, 2, sharey=True)
-    colours = {"HSNAC": "tab:blue", "SNAC": "tab:orange"}
+    palette = iter(("tab:blue", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan"))
+    colours = {m: next(palette, "tab:gray") for m in dict.fromkeys(r["method"] for r in runs)}
     for r in runs:
         c = r["curve"]
         rate = np.array([np.nan if v is None else v for v in c["picker_pick_rate"]], dtype=float)
@@ -379,7 +434,7 @@ def save_curves(raw: Path, base: dict, runs: list[dict], window: int = 5) -> Pat
             ax.plot(
                 x,
                 smooth,
-                color=colours.get(r["method"], "tab:purple"),
+                color=colours[r["method"]],
                 alpha=0.55 + 0.15 * r["training_seed"],
                 label=label,
             )
