@@ -202,8 +202,11 @@ def cmd_collect(args) -> None:
         # the training curve up to the evaluated checkpoint (a run trained on past it keeps its later rows)
         keep = sum(i <= saved_at for i in full["iteration"])
         curve = {k: v[:keep] for k, v in full.items()}
-        floor = experiment.sections["algorithm"].entropy_floor
-        method = model.hierarchy.upper() + ("" if floor is None else f" + entropy floor {floor:g}")
+        algorithm = experiment.sections["algorithm"]
+        floor, weight = algorithm.entropy_floor, algorithm.entropy_floor_coeff
+        method = model.hierarchy.upper()
+        if floor is not None:
+            method += f" + entropy floor {floor:g}" + ("" if weight in (None, 1.0) else f" x {weight:g}")
         record = {
             # one file per run and evaluated iteration: a run trained on in parts is evaluated at each
             "run": f"{run.name}_it{saved_at}",
