@@ -526,9 +526,10 @@ def _validation_table(validation: dict) -> list[str]:
     lines = [
         "",
         f"Checkpoint choice on validation episodes (`episode_seeds({validation['seed']}, {validation['episodes']})`, "
-        "not the test episodes), sampled: every checkpoint each run kept (Tune keeps the best few by the training "
-        "metric and the latest). The chosen one has the highest mean picker pick rate; mean ± 95 % CI over the "
-        "episodes.",
+        "not the test episodes), sampled: each checkpoint of each run that was validated (Part 3: every one Tune "
+        "kept, the best few by the training metric and the latest; Parts 4-5: every 100th iteration, and for "
+        "Part 4's seed 0 every 50th up to 350). The chosen one has the highest mean picker pick rate; mean ± "
+        "95 % CI over the episodes.",
         "",
         "| run | iteration | validation picker pick rate | completed | chosen |",
         "|---|---|---|---|---|",
