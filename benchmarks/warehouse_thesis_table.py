@@ -196,6 +196,10 @@ def cmd_collect(args) -> None:
         run, at = _run_spec(spec)
         trial = trial_dir(run)
         full, offset = _stitched_curve(trial)  # iterations count from the first stage's start
+        if at is not None and at <= offset:
+            raise SystemExit(
+                f"{spec}: iteration {at} is in this run's first stage (its checkpoints start after {offset})"
+            )
         checkpoint, saved_at = _checkpoint(trial, None if at is None else at - offset)
         saved_at += offset
         experiment, model, env, modules = _policy_of(checkpoint)
