@@ -103,15 +103,19 @@ def _first_stage(experiment) -> tuple[Path, int] | None:
 _CUMULATIVE = ("time_s", "warehouse_steps_of_finished_episodes", "env_steps", "episodes")
 
 
-def _stitched_curve(trial: Path) -> tuple[dict[str, list], int]:
-    """The run's curve with its first stage's (up to the checkpoint it started from) in front, and the
-    iteration offset of its own rows (0 for a run from scratch)."""
+def _first_stage_of(trial: Path) -> tuple[Path, int] | None:
+    """:func:`_first_stage` of the experiment of the trial's latest checkpoint."""
     from rllib_ext.checkpoints import load_experiment
 
+    return _first_stage(load_experiment(_checkpoint(trial, None)[0]))
+
+
+def _stitched_curve(trial: Path, stage: tuple[Path, int] | None) -> dict[str, list]:
+    """The run's curve with its first stage's (``stage``: :func:`_first_stage_of`; up to the checkpoint it
+    started from) in front."""
     curve = _curve(trial)
-    stage = _first_stage(load_experiment(_checkpoint(trial, None)[0]))
     if stage is None:
-        return curve, 0
+        return curve
     parent, start = stage
     first = _curve(parent)
     keep = sum(i <= start for i in first["iteration"])
@@ -125,7 +129,7 @@ def _stitched_curve(trial: Path) -> tuple[dict[str, list], int]:
         if key in shift:
             own = [v + shift[key] for v in own]
         stitched[key] = first.get(key, [None] * keep) + own
-    return stitched, start
+    return stitched
 
 
 def _run_spec(run: str) -> tuple[Path, int | None]:
@@ -195,7 +199,9 @@ def cmd_collect(args) -> None:
     for spec in args.runs:
         run, at = _run_spec(spec)
         trial = trial_dir(run)
-        full, offset = _stitched_curve(trial)  # iterations count from the first stage's start
+        stage = _first_stage_of(trial)
+        offset = 0 if stage is None else stage[1]  # iterations count from the first stage's start
+        full = _stitched_curve(trial, stage)
         if at is not None and at <= offset:
             raise SystemExit(
                 f"{spec}: iteration {at} is in this run's first stage (its checkpoints start after {offset})"
@@ -227,9 +233,8 @@ def cmd_collect(args) -> None:
             "evaluation_seed": args.seed,
             "curve": curve,
         }
-        if offset:
-            first, _ = _first_stage(experiment)
-            record["first_stage"] = {"run": first.parent.name, "until_iteration": offset}  # the experiment dir
+        if stage is not None:
+            record["first_stage"] = {"run": stage[0].parent.name, "until_iteration": offset}  # the experiment dir
         for mode in args.modes:
             per_episode, counts, wall = _play(env, modules, seeds, mode, args.seed, record["run"])
             record[mode] = per_episode
@@ -284,7 +289,8 @@ def validate_checkpoints(runs, path: Path, seed: int, episodes: int, env_config=
     for run in map(Path, runs):
         trial = trial_dir(run)
         entry = records.setdefault(run.name, {"checkpoints": {}})
-        offset = _stitched_curve(trial)[1]  # a second stage counts its iterations on from the first stage's
+        stage = _first_stage_of(trial)  # a second stage counts its iterations on from the first stage's
+        offset = 0 if stage is None else stage[1]
         for own, checkpoint in checkpoints_by_iteration(trial).items():
             iteration = own + offset
             if str(iteration) in entry["checkpoints"] or iteration % every:

@@ -9,6 +9,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from rllib_ext.guards import iteration_rows
+
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "tune_configs/warehouse/hsnac_tiny.yaml"
 
@@ -46,10 +48,10 @@ def test_a_second_stage_counts_on_from_the_first_stages_checkpoint(tmp_path):
     curve = record["curve"]
     assert curve["iteration"] == [1, 2, 3]
     # the first stage's two rows (not its third), then the second stage's, whose counters start again at 0
-    first_rows = [json.loads(line) for line in next(first.glob("*/result.json")).read_text().splitlines()]
-    steps = [r["env_runners"]["num_env_steps_sampled_lifetime"] for r in first_rows]
-    assert curve["env_steps"][:2] == steps[:2] and curve["env_steps"][2] == steps[1] + steps[0]
-    assert curve["time_s"][2] > curve["time_s"][1] == first_rows[1]["time_total_s"]
+    first_rows = iteration_rows(next(first.glob("*/result.json")).parent)
+    steps = [first_rows[i]["env_runners"]["num_env_steps_sampled_lifetime"] for i in (1, 2)]
+    assert curve["env_steps"][:2] == steps and curve["env_steps"][2] == steps[1] + steps[0]
+    assert curve["time_s"][2] > curve["time_s"][1] == first_rows[2]["time_total_s"]
     assert curve["episodes"] == sorted(curve["episodes"])
     # only the second stage has a floor: its penalty is logged from its first row on
     assert curve["entropy_floor_penalty/picker"][:2] == [None, None] and curve["entropy_floor_penalty/picker"][2] > 0
